@@ -28,6 +28,39 @@ static double press_phase(double t, double P)
     return tc < 0.0 ? tc + P : tc;
 }
 
+/* th_int and th_int' at the cycle phase tc (press_eval's expressions). */
+static void press_fill_point(const qb_signal_params *p, double tc, double *x, double *dx)
+{
+    double u, u2, S, dS;
+    if (tc < p->t_approach) {
+        u = tc / p->t_approach;
+        u2 = u * u;
+        S = u2 * u * (10.0 + u * (-15.0 + 6.0 * u));
+        dS = 30.0 * u2 * (1.0 - u) * (1.0 - u);
+        *x = p->x0 + (p->x1 - p->x0) * S;
+        *dx = (p->x1 - p->x0) * dS / p->t_approach;
+        return;
+    }
+    tc -= p->t_approach;
+    if (tc < p->t_hold) {
+        *x = p->x1;
+        *dx = 0.0;
+        return;
+    }
+    tc -= p->t_hold;
+    if (tc < p->t_release) {
+        u = tc / p->t_release;
+        u2 = u * u;
+        S = u2 * u * (10.0 + u * (-15.0 + 6.0 * u));
+        dS = 30.0 * u2 * (1.0 - u) * (1.0 - u);
+        *x = p->x1 + (p->x0 - p->x1) * S;
+        *dx = (p->x0 - p->x1) * dS / p->t_release;
+        return;
+    }
+    *x = p->x0;
+    *dx = 0.0;
+}
+
 static void press_fill(const qb_signal *g, double t0, double *x, double *dx)
 {
     const qb_signal_params *p = g->p;
@@ -43,36 +76,8 @@ static void press_fill(const qb_signal *g, double t0, double *x, double *dx)
         }
         return;
     }
-    for (j = 0; j < g->n_grid; ++j) {
-        double tc = press_phase(t0 + j * g->dtau, P), u, u2, S, dS;
-        if (tc < p->t_approach) {
-            u = tc / p->t_approach;
-            u2 = u * u;
-            S = u2 * u * (10.0 + u * (-15.0 + 6.0 * u));
-            dS = 30.0 * u2 * (1.0 - u) * (1.0 - u);
-            x[j] = p->x0 + (p->x1 - p->x0) * S;
-            dx[j] = (p->x1 - p->x0) * dS / p->t_approach;
-            continue;
-        }
-        tc -= p->t_approach;
-        if (tc < p->t_hold) {
-            x[j] = p->x1;
-            dx[j] = 0.0;
-            continue;
-        }
-        tc -= p->t_hold;
-        if (tc < p->t_release) {
-            u = tc / p->t_release;
-            u2 = u * u;
-            S = u2 * u * (10.0 + u * (-15.0 + 6.0 * u));
-            dS = 30.0 * u2 * (1.0 - u) * (1.0 - u);
-            x[j] = p->x1 + (p->x0 - p->x1) * S;
-            dx[j] = (p->x0 - p->x1) * dS / p->t_release;
-            continue;
-        }
-        x[j] = p->x0;
-        dx[j] = 0.0;
-    }
+    for (j = 0; j < g->n_grid; ++j)
+        press_fill_point(p, press_phase(t0 + j * g->dtau, P), &x[j], &dx[j]);
 }
 
 static void signal_fill(qb_signal *g, double t, double *x, double *dx)
@@ -83,9 +88,57 @@ static void signal_fill(qb_signal *g, double t, double *x, double *dx)
         qb_signal_fill(g, t, x, dx);
 }
 
-/* The operator's signals for the period starting at t.  Fast path: only grid point 0 is
- * filled for SINES (it is what the log reads), and the master's operator part x of the
- * period map is formed from the phasors or the filled grid. */
+/* The press cycle over the grid from t0 as a polynomial in v = (t - t0) / T_g, T_g the
+ * grid's span (= Ts): where the whole grid lies in one segment, th_int is x_s + dx S(u) with
+ * the quintic smoothstep S and u = u0 + r v (u0 the segment phase at t0 over the segment's
+ * duration T, r = T_g / T), or a constant.  S is re-expanded about u0 exactly,
+ *   S(u0 + w) = sum_n a_n w^n,  a_n = S^(n)(u0) / n!:
+ *   a0 = u0^3 (10 - 15 u0 + 6 u0^2),  a1 = 30 u0^2 (1 - u0)^2,  a2 = 30 u0 (1 - u0)(1 - 2 u0),
+ *   a3 = 10 - 60 u0 + 60 u0^2,        a4 = 30 u0 - 15,           a5 = 6,
+ * so th_int(v) = sum_n c_n v^n with c_n = dx a_n r^n (+ x_s in c_0), and th_int'(v) =
+ * (dx / T) sum_n (n + 1) a_{n+1} r^n v^n.  e_n = kx c_n + kd d_n.  Returns 0 (grid needed)
+ * where the grid straddles a segment boundary or a cycle's end; *x0, *dx0: the values at
+ * grid point 0 by press_fill's expressions. */
+static int press_poly(const qb_signal *g, double t0, double kx, double kd, double e[QB_SIM_POLY_LEN],
+                      double *x0, double *dx0)
+{
+    const qb_signal_params *p = g->p;
+    const double P = g->period, Tg = (g->n_grid - 1) * g->dtau;
+    const double a = press_phase(t0, P), b = press_phase(t0 + Tg, P);
+    const int sa = press_segment(p, a);
+    double T, xs, dx, u0, r, an[QB_SIM_POLY_LEN], rn = 1.0;
+    int n;
+    if (!(b >= a) || press_segment(p, b) != sa)
+        return 0;
+    for (n = 0; n < QB_SIM_POLY_LEN; ++n)
+        e[n] = 0.0;
+    if (sa == 1 || sa == 3) {
+        *x0 = sa == 1 ? p->x1 : p->x0;
+        *dx0 = 0.0;
+        e[0] = kx * *x0;
+        return 1;
+    }
+    press_fill_point(p, a, x0, dx0);
+    T = sa == 0 ? p->t_approach : p->t_release;
+    xs = sa == 0 ? p->x0 : p->x1;
+    dx = sa == 0 ? p->x1 - p->x0 : p->x0 - p->x1;
+    u0 = (sa == 0 ? a : (a - p->t_approach) - p->t_hold) / T;
+    r = Tg / T;
+    an[0] = u0 * u0 * u0 * (10.0 + u0 * (-15.0 + 6.0 * u0));
+    an[1] = 30.0 * u0 * u0 * (1.0 - u0) * (1.0 - u0);
+    an[2] = 30.0 * u0 * (1.0 - u0) * (1.0 - 2.0 * u0);
+    an[3] = 10.0 + u0 * (-60.0 + 60.0 * u0);
+    an[4] = 30.0 * u0 - 15.0;
+    an[5] = 6.0;
+    for (n = 0; n < QB_SIM_POLY_LEN; ++n) {
+        const double c = dx * an[n] * rn;
+        const double d = n + 1 < QB_SIM_POLY_LEN ? (dx / T) * ((n + 1) * an[n + 1]) * rn : 0.0;
+        e[n] = kx * (n == 0 ? xs + c : c) + kd * d;
+        rn *= r;
+    }
+    return 1;
+}
+
 /* max_j |e_j - e_0| of the operator input e = Kh th_int + Dh c th_int' + tau_h on the grid. */
 static double operator_variation(const qb_sim *s)
 {
@@ -101,25 +154,61 @@ static double operator_variation(const qb_sim *s)
     return var;
 }
 
+void qbsim_operator_grid(qb_sim *s)
+{
+    const qb_sim_params *p = s->p;
+    if (s->grid_ok)
+        return;
+    if (p->op.motion.type != QB_SIGNAL_ZERO)
+        signal_fill(&s->motion, s->t_period, s->thi, s->thid);
+    if (p->op.torque.type != QB_SIGNAL_ZERO)
+        signal_fill(&s->torque, s->t_period, s->tauh, s->tauh_d);
+    s->grid_ok = 1;
+}
+
+/* The operator's signals for the period starting at t.  Without a fast path: the grid.  On
+ * a fast path, the master's operator part x of the period map and the bound op_var on the
+ * input's variation (fast == 2; fast == 3 on demand, qbsim_master_grid_terms): from the
+ * phasors (SINES: only grid point 0 is filled for the log, or the whole grid for the
+ * friction paths), from the polynomial of a press segment (grid point 0 only; x = sum_n
+ * mom_n e_n, op_var = sum_{n >= 1} |e_n| >= max_v |e(v) - e(0)|), or from the filled grid. */
 void qbsim_operator_signals(qb_sim *s, double t)
 {
     const qb_sim_params *p = s->p;
     qb_sim_linperiod *L = &s->lin_m;
     const int ng = s->n_grid;
+    const double kh = p->op.stiffness, kdh = p->op.damping * p->op.damping_intended;
     double x[3] = {0.0, 0.0, 0.0};
     int g, o, i, j;
+    s->t_period = t;
+    s->grid_ok = 0;
     if (!s->fast) {
-        if (p->op.motion.type != QB_SIGNAL_ZERO)
-            signal_fill(&s->motion, t, s->thi, s->thid);
-        if (p->op.torque.type != QB_SIGNAL_ZERO)
-            signal_fill(&s->torque, t, s->tauh, s->tauh_d);
+        qbsim_operator_grid(s);
         return;
     }
+    if (p->op.motion.type == QB_SIGNAL_PRESS && p->op.torque.type == QB_SIGNAL_ZERO &&
+        press_poly(&s->motion, t, kh, kdh, s->op_e, &s->thi[0], &s->thid[0])) {
+        double var = 0.0;
+        for (o = 0; o < 3; ++o) {
+            double acc = 0.0;
+            int n;
+            for (n = 0; n < QB_SIM_POLY_LEN; ++n)
+                acc += L->mom[o][n] * s->op_e[n];
+            L->x[o] = acc;
+        }
+        for (i = 1; i < QB_SIM_POLY_LEN; ++i)
+            var += fabs(s->op_e[i]);
+        s->op_var = var;
+        s->poly_ok = 1;
+        return;
+    }
+    s->poly_ok = 0;
+    s->grid_ok = 1;
     for (g = 0; g < 2; ++g) {
         qb_signal *sig = g == 0 ? &s->motion : &s->torque;
         double *xs = g == 0 ? s->thi : s->tauh, *dxs = g == 0 ? s->thid : s->tauh_d;
-        const double kx = g == 0 ? p->op.stiffness : 1.0;
-        const double kd = g == 0 ? p->op.damping * p->op.damping_intended : 0.0;
+        const double kx = g == 0 ? kh : 1.0;
+        const double kd = g == 0 ? kdh : 0.0;
         if (sig->p->type == QB_SIGNAL_ZERO)
             continue;
         if (sig->p->type == QB_SIGNAL_SINES) {
@@ -146,13 +235,16 @@ void qbsim_operator_signals(qb_sim *s, double t)
 }
 
 /* fast == 3, before the master's period map is considered: op_var, and the grid signals'
- * part of x (qbsim_operator_signals left it out; most periods do not need it). */
+ * part of x (qbsim_operator_signals left it out; most periods do not need it).  Nothing to
+ * do when the period's input is a polynomial (both are set). */
 void qbsim_master_grid_terms(qb_sim *s)
 {
     const qb_sim_params *p = s->p;
     qb_sim_linperiod *L = &s->lin_m;
     const int ng = s->n_grid;
     int g, o, j;
+    if (s->poly_ok)
+        return;
     for (g = 0; g < 2; ++g) {
         const qb_signal *sig = g == 0 ? &s->motion : &s->torque;
         const double *xs = g == 0 ? s->thi : s->tauh, *dxs = g == 0 ? s->thid : s->tauh_d;
@@ -169,4 +261,3 @@ void qbsim_master_grid_terms(qb_sim *s)
     }
     s->op_var = operator_variation(s);
 }
-

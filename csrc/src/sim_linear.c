@@ -188,6 +188,12 @@ static void master_fold(qb_sim *s, const lin_raw *r)
             ga += G[o * ng + j];
             gb += G[o * ng + j] * s->decay[j];
         }
+        for (k = 0; k < QB_SIM_POLY_LEN; ++k) { /* moments for a polynomial input (sim_grid.c) */
+            double m = 0.0;
+            for (j = 0; j < ng; ++j)
+                m += G[o * ng + j] * pow((double)j / (double)(ng - 1), (double)k);
+            L->mom[o][k] = m;
+        }
         L->ga[o] = ga;
         L->gb[o] = gb;
         L->gc[o] = e0 * ga;
@@ -420,6 +426,7 @@ void qbsim_integrate_rk4_fric(qb_sim *s)
         } else {
             master_general = 1;
             s->n_general[M] += n;
+            qbsim_operator_grid(s);
         }
     }
     for (i = 0; i < n; ++i) {

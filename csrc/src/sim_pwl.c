@@ -91,6 +91,7 @@ void qbsim_integrate_rk4_pwl(qb_sim *s)
     } else { /* the master's state-free input on the grid: drive torque + operator */
         const double kh = p->op.stiffness, kd = p->op.damping * p->op.damping_intended;
         int j;
+        qbsim_operator_grid(s);
         for (j = 0; j < s->n_grid; ++j)
             s->wgrid[j] = (am + bm * s->decay[j]) + ((kh * s->thi[j] + kd * s->thid[j]) + s->tauh[j]);
         master_sub = 1;

@@ -121,6 +121,10 @@ typedef struct {
     const double *b; /* workspace, 6 per sub-step i: b_th, b_om, b_af, f_b[3] */
 } qb_sim_linstep;
 
+/** Coefficients of a polynomial operator input over one period, e(v) = sum_n e_n v^n,
+ *  v = (t - t_k) / Ts in [0, 1] (the press cycle's quintic segments, sim_grid.c). */
+#define QB_SIM_POLY_LEN 6
+
 /** The master over one period: (th, om, a_f) at its end = P (th, om, a_f) + ga u[k] +
  *  gb (lag - u[k]) + gc + x, where x = sum_j G_j e_j is the operator's part (e_j = Kh th_int
  *  + Dh c th_int' + tau_h on the grid), from the signals' phasors (SINES: fold_*) or from
@@ -128,6 +132,7 @@ typedef struct {
 typedef struct {
     double P[3][3], ga[3], gb[3], gc[3], x[3];
     double *G; /* workspace, 3 x n_grid */
+    double mom[3][QB_SIM_POLY_LEN]; /* sum_j G_j v_j^n, v_j = j / (n_grid - 1): polynomial e */
     double fold_s[2][3][QB_SIGNAL_MAX_SINES], fold_c[2][3][QB_SIGNAL_MAX_SINES]; /* motion, torque */
 } qb_sim_linperiod;
 
@@ -174,6 +179,12 @@ typedef struct {
     qb_sim_linstep lin_free_band, lin_contact_band;
     double lin_msub[2][3][5];
     double *wgrid; /* workspace (n_grid): the master's state-free input on the grid */
+    /* the operator's signals of the current period (sim_grid.c): grid_ok = 0 when only grid
+     * point 0 of thi/thid/tauh is filled (the fast paths then have the polynomial op_e of
+     * the operator input and fill the grid on demand, qbsim_operator_grid) */
+    int grid_ok, poly_ok;            /* poly_ok: op_e holds this period's input */
+    double t_period;                 /* t_k of the current period [s] */
+    double op_e[QB_SIM_POLY_LEN];    /* e(v) = Kh th_int + Dh c th_int' + tau_h [N m] */
 } qb_sim;
 
 /** Doubles of workspace the parameters need, or a negative QB_E* code if invalid. */
