@@ -74,7 +74,8 @@ static int valid_params(const qb_sim_params *p)
     if (p->actuator.delay_samples < 0 || !(p->actuator.lag_cutoff >= 0.0) ||
         !(p->actuator.torque_limit >= 0.0) || !(p->encoder.q >= 0.0))
         return 0;
-    if (!(p->ff_coulomb >= 0.0) || !(p->pd_cutoff > 0.0) || !(p->rfob_cutoff > 0.0))
+    if (!(p->ff_coulomb >= 0.0) || !(p->pd_cutoff > 0.0) || !(p->rfob_cutoff > 0.0) ||
+        (p->ff_model != QB_FRICTION_TANH && p->ff_model != QB_FRICTION_LINEAR_SATURATED))
         return 0;
     if (!(p->op.inertia >= 0.0) || !valid_signal(&p->op.motion) || !valid_signal(&p->op.torque))
         return 0;
@@ -180,7 +181,12 @@ static void sample(qb_sim *s)
         }
     }
     for (i = 0; i < 2; ++i) {
-        s->tau_ff[i] = p->ff_coulomb > 0.0 ? p->ff_coulomb * qb_smooth_sign(s->v_est[i], s->inv_vc[i]) : 0.0;
+        if (p->ff_coulomb > 0.0)
+            s->tau_ff[i] = p->ff_coulomb * (p->ff_model == QB_FRICTION_LINEAR_SATURATED
+                                                 ? qb_sat_sign(s->v_est[i], s->inv_vc[i])
+                                                 : qb_smooth_sign(s->v_est[i], s->inv_vc[i]));
+        else
+            s->tau_ff[i] = 0.0;
         s->tau_cmd[i] = s->tau_fb[i] + s->tau_ff[i];
         s->rfob_est[i] = qb_rfob_step(&s->rfob[i], s->tau_cmd[i], s->v_est[i], s->tau_ff[i]);
         (void)qb_actuator_command(&s->act[i], s->tau_cmd[i]);

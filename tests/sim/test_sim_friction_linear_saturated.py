@@ -161,3 +161,21 @@ def test_semi_implicit_euler_uses_the_clamp(native):
     assert np.count_nonzero(sat) > 10
     assert np.max(np.abs(om[sat] - (0.5 - tau_c / J * t[sat]))) < 1e-12
     assert 0.0 <= om[-1] < vc
+
+
+@pytest.mark.parametrize("model", ["tanh", "linear_saturated"])
+def test_feedforward_friction_model(native, model):
+    # tau_ff = coulomb * smooth_sign(v_est) with the side's v_c: tanh or the clamp
+    cfg, des = method_config(load_experiment(ROOT / "scenarios" / "case1_aluminium.toml"), 2)
+    cfg = cfg.replace(**{"timing.duration": 1.5, "feedforward.friction_model": model})
+    r = simulate(cfg, des)
+    for side, rotor in (("m", cfg.plant.master), ("s", cfg.plant.slave)):
+        x = r[f"v_est_{side}"] / rotor.coulomb_velocity
+        want = np.tanh(x) if model == "tanh" else np.clip(x, -1.0, 1.0)
+        assert np.any(np.abs(x) < 1.0) and np.any(np.abs(x) > 1.0)  # both regions visited
+        np.testing.assert_allclose(r[f"tau_ff_{side}"], cfg.feedforward.coulomb * want, rtol=1e-14, atol=1e-18)
+
+
+def test_feedforward_friction_model_is_validated():
+    with pytest.raises(ParameterError, match="feedforward.friction_model"):
+        ScenarioConfig.from_dict({"feedforward": {"friction_model": "coulomb"}})

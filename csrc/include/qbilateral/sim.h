@@ -10,7 +10,7 @@
  *              With a link delay or loss each side runs its own instance (same
  *              coefficients) on its own sensors undelayed and the remote ones through
  *              the channel (channel.h); otherwise one instance serves both (identical).
- *  3. torque:  tau_ff = ff_coulomb smooth_sign(v_est); tau_cmd = tau' + tau_ff;
+ *  3. torque:  tau_ff = ff_coulomb smooth_sign(v_est) (tanh or clamp, ff_model); tau_cmd = tau' + tau_ff;
  *              rfob = RFOB(tau_cmd, v_est, tau_ff)                            (observer.h)
  *              u = actuator(tau_cmd): delay, saturation; lag on the interval (actuator.h)
  *  4. log:     when k > 0 and k % log_every == 0, one row of every signal at t_k
@@ -81,6 +81,7 @@ typedef struct {
     qb_encoder_params encoder;
     qb_accel_params accel;
     double ff_coulomb;        /* Coulomb feed-forward [N m], >= 0 */
+    int ff_model;             /* its smooth_sign: QB_FRICTION_* (rotor.h), with side i's v_c */
     double pd_cutoff;         /* pseudo-derivative cutoff [rad/s], > 0 */
     qb_operator_params op;
     qb_env_params env;

@@ -144,6 +144,7 @@ class SimParams(ctypes.Structure):
         ("encoder", EncoderParams),
         ("accel", AccelParams),
         ("ff_coulomb", c_double),
+        ("ff_model", c_int),  # QB_FRICTION_* of the feed-forward's smooth_sign
         ("pd_cutoff", c_double),
         ("op", OperatorParams),
         ("env", EnvParams),

@@ -291,7 +291,11 @@ class AccelerometerConfig:
 
 @dataclass(frozen=True)
 class FeedforwardConfig:
+    """The controller's Coulomb feed-forward tau_ff = coulomb * smooth_sign(v_est) [N m],
+    smooth_sign as in RotorConfig (friction_model), with each side's coulomb_velocity."""
+
     coulomb: float = _opt(0.0, _nonneg)
+    friction_model: str = _opt("tanh", _choice("tanh", "linear_saturated"))
     pseudo_derivative_cutoff: float = _opt(2000.0, _pos)
 
 

@@ -147,6 +147,7 @@ def build_params(config, design) -> tuple:
         setattr(p.accel, name, getattr(ac, name))
     p.accel.adc_bits, p.accel.gravity = ac.adc_bits, int(ac.gravity)
     p.ff_coulomb, p.pd_cutoff = c.feedforward.coulomb, c.feedforward.pseudo_derivative_cutoff
+    p.ff_model = _FRICTION_MODELS[c.feedforward.friction_model]
     op = c.operator
     p.op.inertia = op.inertia
     if op.model == "impedance":
