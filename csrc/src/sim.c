@@ -84,6 +84,9 @@ static int valid_params(const qb_sim_params *p)
         return 0;
     if (p->ctrl.n_in < 1 || p->ctrl.n_states < 0 || p->ctrl.D == NULL || p->ctrl.L == NULL)
         return 0;
+    for (i = 0; p->accel.absent && i < p->ctrl.n_in; ++i) /* no accelerometer to read */
+        if (p->ctrl.L[i * 4 + 0] != 0.0 || p->ctrl.L[i * 4 + 1] != 0.0)
+            return 0;
     return 1;
 }
 
@@ -150,7 +153,7 @@ static void sample(qb_sim *s)
     int i;
     for (i = 0; i < 2; ++i) {
         s->enc[i] = qb_encoder_read(&p->encoder, s->th[i]);
-        s->acc_meas[i] = qb_accel_read(&s->acc[i], s->af[i]);
+        s->acc_meas[i] = p->accel.absent ? 0.0 : qb_accel_read(&s->acc[i], s->af[i]);
         s->v_est[i] = qb_pseudo_derivative_step(&s->pd[i], s->enc[i]);
     }
     if (s->n_ctrl == 1) {
@@ -226,8 +229,9 @@ int qb_sim_init(qb_sim *s, const qb_sim_params *p, double *work, int64_t work_le
         s->th[i] = p->theta0[i];
         s->om[i] = p->omega0[i];
         rc |= qb_actuator_init(&s->act[i], &p->actuator, act_ring[i]);
-        rc |= qb_accel_init(&s->acc[i], &p->accel, p->ts, &s->rng[QB_RNG_ACC_NOISE_M + i],
-                            &s->rng[QB_RNG_ACC_DRIFT_M + i]);
+        if (!p->accel.absent)
+            rc |= qb_accel_init(&s->acc[i], &p->accel, p->ts, &s->rng[QB_RNG_ACC_NOISE_M + i],
+                                &s->rng[QB_RNG_ACC_DRIFT_M + i]);
         rc |= qb_ss_init(&s->ctrl[i], p->ctrl.n_states, p->ctrl.n_in, 2, p->ctrl.A, p->ctrl.B,
                          p->ctrl.C, p->ctrl.D, ctrl_state[i]);
         rc |= qb_channel_init(&s->chan[i], &p->link, 2, chan_state[i]);
@@ -253,6 +257,7 @@ int qb_sim_init(qb_sim *s, const qb_sim_params *p, double *work, int64_t work_le
         s->thi[j] = s->thid[j] = s->tauh[j] = s->tauh_d[j] = 0.0;
     }
     qbsim_fast_init(s);
+    qbsim_press_poly_init(s);
     sample(s);
     return QB_OK;
 }
@@ -301,8 +306,8 @@ void qb_sim_log(qb_sim *s, double *out, int64_t row, int64_t n_rows)
     col[QB_LOG_OM_S] = s->om[S];
     col[QB_LOG_ENC_M] = s->enc[M];
     col[QB_LOG_ENC_S] = s->enc[S];
-    col[QB_LOG_ACC_MEAS_M] = s->acc_meas[M];
-    col[QB_LOG_ACC_MEAS_S] = s->acc_meas[S];
+    col[QB_LOG_ACC_MEAS_M] = p->accel.absent ? NAN : s->acc_meas[M];
+    col[QB_LOG_ACC_MEAS_S] = p->accel.absent ? NAN : s->acc_meas[S];
     col[QB_LOG_V_EST_M] = s->v_est[M];
     col[QB_LOG_V_EST_S] = s->v_est[S];
     col[QB_LOG_TAU_FB_M] = s->tau_fb[M];

@@ -96,17 +96,41 @@ static void signal_fill(qb_signal *g, double t, double *x, double *dx)
  *   a0 = u0^3 (10 - 15 u0 + 6 u0^2),  a1 = 30 u0^2 (1 - u0)^2,  a2 = 30 u0 (1 - u0)(1 - 2 u0),
  *   a3 = 10 - 60 u0 + 60 u0^2,        a4 = 30 u0 - 15,           a5 = 6,
  * so th_int(v) = sum_n c_n v^n with c_n = dx a_n r^n (+ x_s in c_0), and th_int'(v) =
- * (dx / T) sum_n (n + 1) a_{n+1} r^n v^n.  e_n = kx c_n + kd d_n.  Returns 0 (grid needed)
- * where the grid straddles a segment boundary or a cycle's end; *x0, *dx0: the values at
- * grid point 0 by press_fill's expressions. */
-static int press_poly(const qb_signal *g, double t0, double kx, double kd, double e[QB_SIM_POLY_LEN],
-                      double *x0, double *dx0)
+ * (dx / T) sum_n (n + 1) a_{n+1} r^n v^n.  So e_n = K1_n a_n + K2_n a_{n+1} (+ kx x_s in e_0)
+ * with the segment's constants K1_n = kx dx r^n, K2_n = kd (dx / T) (n + 1) r^n
+ * (qbsim_press_poly_init).  Returns 0 (grid needed) where the grid straddles a segment
+ * boundary or a cycle's end; *x0, *dx0: the values at grid point 0 by press_fill's
+ * expressions. */
+void qbsim_press_poly_init(qb_sim *s)
 {
+    const qb_signal_params *p = &s->p->op.motion;
+    const double kx = s->p->op.stiffness, kd = s->p->op.damping * s->p->op.damping_intended;
+    const double Tg = (s->n_grid - 1) * (0.5 * s->h);
+    int g, n;
+    if (p->type != QB_SIGNAL_PRESS)
+        return;
+    for (g = 0; g < 2; ++g) { /* 0: approach, 1: release */
+        const double T = g == 0 ? p->t_approach : p->t_release;
+        const double dx = g == 0 ? p->x1 - p->x0 : p->x0 - p->x1, r = Tg / T;
+        double rn = 1.0;
+        for (n = 0; n < QB_SIM_POLY_LEN; ++n) {
+            s->press_k[g][0][n] = kx * dx * rn;
+            s->press_k[g][1][n] = kd * (dx / T) * (double)(n + 1) * rn;
+            rn *= r;
+        }
+    }
+}
+
+static int press_poly(const qb_sim *s, double t0, double kx, double e[QB_SIM_POLY_LEN], double *x0,
+                      double *dx0)
+{
+    const qb_signal *g = &s->motion;
     const qb_signal_params *p = g->p;
     const double P = g->period, Tg = (g->n_grid - 1) * g->dtau;
     const double a = press_phase(t0, P), b = press_phase(t0 + Tg, P);
     const int sa = press_segment(p, a);
-    double T, xs, dx, u0, r, an[QB_SIM_POLY_LEN], rn = 1.0;
+    const double(*K)[QB_SIM_POLY_LEN];
+    double u0, an[QB_SIM_POLY_LEN + 1];
     int n;
     if (!(b >= a) || press_segment(p, b) != sa)
         return 0;
@@ -119,23 +143,18 @@ static int press_poly(const qb_signal *g, double t0, double kx, double kd, doubl
         return 1;
     }
     press_fill_point(p, a, x0, dx0);
-    T = sa == 0 ? p->t_approach : p->t_release;
-    xs = sa == 0 ? p->x0 : p->x1;
-    dx = sa == 0 ? p->x1 - p->x0 : p->x0 - p->x1;
-    u0 = (sa == 0 ? a : (a - p->t_approach) - p->t_hold) / T;
-    r = Tg / T;
+    K = s->press_k[sa == 0 ? 0 : 1];
+    u0 = sa == 0 ? a / p->t_approach : ((a - p->t_approach) - p->t_hold) / p->t_release;
     an[0] = u0 * u0 * u0 * (10.0 + u0 * (-15.0 + 6.0 * u0));
     an[1] = 30.0 * u0 * u0 * (1.0 - u0) * (1.0 - u0);
     an[2] = 30.0 * u0 * (1.0 - u0) * (1.0 - 2.0 * u0);
     an[3] = 10.0 + u0 * (-60.0 + 60.0 * u0);
     an[4] = 30.0 * u0 - 15.0;
     an[5] = 6.0;
-    for (n = 0; n < QB_SIM_POLY_LEN; ++n) {
-        const double c = dx * an[n] * rn;
-        const double d = n + 1 < QB_SIM_POLY_LEN ? (dx / T) * ((n + 1) * an[n + 1]) * rn : 0.0;
-        e[n] = kx * (n == 0 ? xs + c : c) + kd * d;
-        rn *= r;
-    }
+    an[6] = 0.0;
+    for (n = 0; n < QB_SIM_POLY_LEN; ++n)
+        e[n] = K[0][n] * an[n] + K[1][n] * an[n + 1];
+    e[0] += kx * (sa == 0 ? p->x0 : p->x1);
     return 1;
 }
 
@@ -187,7 +206,7 @@ void qbsim_operator_signals(qb_sim *s, double t)
         return;
     }
     if (p->op.motion.type == QB_SIGNAL_PRESS && p->op.torque.type == QB_SIGNAL_ZERO &&
-        press_poly(&s->motion, t, kh, kdh, s->op_e, &s->thi[0], &s->thid[0])) {
+        press_poly(s, t, kh, s->op_e, &s->thi[0], &s->thid[0])) {
         double var = 0.0;
         for (o = 0; o < 3; ++o) {
             double acc = 0.0;

@@ -219,6 +219,8 @@ QBSIM_INTERNAL void qbsim_operator_signals(qb_sim *s, double t);
 QBSIM_INTERNAL void qbsim_integrate_rk4_fast(qb_sim *s);
 /* sim_linear.c: RK4 over the period with saturated Coulomb friction (fast == 2). */
 QBSIM_INTERNAL void qbsim_integrate_rk4_fric(qb_sim *s);
+/* sim_grid.c: the press segments' polynomial constants (at init). */
+QBSIM_INTERNAL void qbsim_press_poly_init(qb_sim *s);
 /* sim_grid.c: fill this period's operator grid (thi, thid, tauh) if it is not filled yet. */
 QBSIM_INTERNAL void qbsim_operator_grid(qb_sim *s);
 /* sim_grid.c: fast == 3, the master's op_var and grid part of its period map, on demand. */

@@ -69,18 +69,14 @@ void qbsim_integrate_rk4_pwl(qb_sim *s)
     const double as = s->act[S].u, bs = s->act[S].lag - as;
     const double tcs = s->tau_c[S], tcm = s->tau_c[M];
     const qb_sim_linstep *LS[2][3];
-    double Ac[2][3][3], Fc[3][3];
     double th = s->th[S], om = s->om[S], af = s->af[S];
     double thm = s->th[M], omm = s->om[M], afm = s->af[M];
     int i, r, sigma, master_sub = 0;
-    /* the slave's maps and per-period constants by (contact, region + 1) */
+    /* the slave's maps by (contact, region + 1); their per-period constants are formed for
+     * the modes the period visits (below) */
     for (r = 0; r < 3; ++r) {
-        const double ue = r == 1 ? as : as - tcs * (double)(r - 1);
         LS[0][r] = r == 1 ? &s->lin_free_band : &s->lin_free;
         LS[1][r] = r == 1 ? &s->lin_contact_band : &s->lin_contact;
-        lin_consts(LS[0][r], ue, Ac[0][r]);
-        lin_consts(LS[1][r], ue, Ac[1][r]);
-        lin_force_consts(LS[1][r], ue, Fc[r]);
     }
     if (master_period_ok(s, &sigma)) {
         double zm[3];
@@ -124,7 +120,11 @@ void qbsim_integrate_rk4_pwl(qb_sim *s)
     while (i < n) {
         const int c = th > wall, rs = region_of(s, S, om) + 1, pull = c && no_pull;
         const qb_sim_linstep *L = LS[c][rs];
-        const double *A = Ac[c][rs], *F = Fc[rs];
+        const double ue = rs == 1 ? as : as - tcs * (double)(rs - 1); /* u[k] - tau_c sigma */
+        double A[3], F[3];
+        lin_consts(L, ue, A);
+        if (pull)
+            lin_force_consts(L, ue, F);
         for (; i < n; ++i) {
             const double *t = L->b + 6 * i;
             double th1, om1, af1;

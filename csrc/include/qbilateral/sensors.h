@@ -60,6 +60,8 @@ typedef struct {
     int adc_bits;           /* n >= 0, 0 = no quantization */
     int gravity;            /* 1: add cos(th + phi0) g */
     double phi0;            /* [rad] */
+    int absent;             /* 1: no accelerometer on the device (qb_sim: not read, no draws,
+                               logged as NaN; the controller must not read it) */
 } qb_accel_params;
 
 typedef struct {

@@ -186,6 +186,7 @@ typedef struct {
     int grid_ok, poly_ok;            /* poly_ok: op_e holds this period's input */
     double t_period;                 /* t_k of the current period [s] */
     double op_e[QB_SIM_POLY_LEN];    /* e(v) = Kh th_int + Dh c th_int' + tau_h [N m] */
+    double press_k[2][2][QB_SIM_POLY_LEN]; /* approach, release: K1, K2 (sim_grid.c) */
 } qb_sim;
 
 /** Doubles of workspace the parameters need, or a negative QB_E* code if invalid. */

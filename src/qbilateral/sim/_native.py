@@ -77,6 +77,7 @@ class AccelParams(ctypes.Structure):
         ("adc_bits", c_int),
         ("gravity", c_int),
         ("phi0", c_double),
+        ("absent", c_int),  # 1: no accelerometer (config: enabled = false)
     ]
 
 

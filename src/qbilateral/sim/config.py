@@ -278,6 +278,10 @@ class EncoderConfig:
 
 @dataclass(frozen=True)
 class AccelerometerConfig:
+    """The tangential accelerometers (docs/sim.md); ``enabled = false``: the device has none
+    (not simulated, logged as NaN; only for controllers that do not read them)."""
+
+    enabled: bool = _opt(True, _bool)
     radius: float = _opt(0.05, _pos)
     noise_density_g: float = _opt(110e-6, _nonneg)
     bias_g: float = _opt(0.0, _real)

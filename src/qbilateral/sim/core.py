@@ -145,7 +145,7 @@ def build_params(config, design) -> tuple:
     ac = c.accelerometer
     for name in ("radius", "noise_density_g", "bias_g", "bias_drift_g", "bandwidth_hz", "range_g", "phi0"):
         setattr(p.accel, name, getattr(ac, name))
-    p.accel.adc_bits, p.accel.gravity = ac.adc_bits, int(ac.gravity)
+    p.accel.adc_bits, p.accel.gravity, p.accel.absent = ac.adc_bits, int(ac.gravity), int(not ac.enabled)
     p.ff_coulomb, p.pd_cutoff = c.feedforward.coulomb, c.feedforward.pseudo_derivative_cutoff
     p.ff_model = _FRICTION_MODELS[c.feedforward.friction_model]
     op = c.operator
@@ -176,6 +176,8 @@ def build_params(config, design) -> tuple:
     for i, (jn, bn) in enumerate(_nominal(design, c)):
         p.nominal_inertia[i], p.nominal_damping[i] = jn, bn
     A, B, Cn, Dn, L, n, m = _controller_arrays(design, t.ts)
+    if not ac.enabled and np.any(L.reshape(m, 4)[:, :2] != 0.0):
+        raise ParameterError("accelerometer.enabled", False, f"true: the controller reads the accelerometers (inputs {list(design.inputs)})")
     keep += [A, B, Cn, Dn, L]
     p.ctrl.n_states, p.ctrl.n_in = n, m
     p.ctrl.A, p.ctrl.B, p.ctrl.C, p.ctrl.D, p.ctrl.L = (_ptr(x) for x in (A, B, Cn, Dn, L))
