@@ -1,7 +1,9 @@
-/* xoshiro256** with splitmix64 seeding and Box-Muller normals; see qbilateral/prng.h. */
+/* xoshiro256** with splitmix64 seeding and ziggurat normals; see qbilateral/prng.h. */
 #include "qbilateral/prng.h"
 
 #include <math.h>
+
+#include "prng_ziggurat_tables.h"
 
 static uint64_t rotl(uint64_t x, int k) { return (x << k) | (x >> (64 - k)); }
 
@@ -13,7 +15,9 @@ uint64_t qb_splitmix64(uint64_t *x)
     return z ^ (z >> 31);
 }
 
-uint64_t qb_rng_next(qb_rng *rng)
+/* One xoshiro256** step.  File-local, so that the calls below are inlined even in the shared
+ * library (a call of the exported qb_rng_next would go through the PLT there). */
+static uint64_t rng_next(qb_rng *rng)
 {
     uint64_t *s = rng->s;
     const uint64_t result = rotl(s[1] * 5, 7) * 9;
@@ -26,6 +30,8 @@ uint64_t qb_rng_next(qb_rng *rng)
     s[3] = rotl(s[3], 45);
     return result;
 }
+
+uint64_t qb_rng_next(qb_rng *rng) { return rng_next(rng); }
 
 /* The reference jump polynomial: equivalent to 2^128 calls of qb_rng_next. */
 static void rng_jump(qb_rng *rng)
@@ -42,7 +48,7 @@ static void rng_jump(qb_rng *rng)
                 s2 ^= rng->s[2];
                 s3 ^= rng->s[3];
             }
-            (void)qb_rng_next(rng);
+            (void)rng_next(rng);
         }
     }
     rng->s[0] = s0;
@@ -61,24 +67,73 @@ void qb_rng_seed(qb_rng *rng, uint64_t seed, unsigned stream)
     rng->s[3] = qb_splitmix64(&x);
     for (j = 0; j < stream; ++j)
         rng_jump(rng);
-    rng->spare = 0.0;
-    rng->has_spare = 0;
 }
 
-double qb_rng_uniform(qb_rng *rng) { return (double)(qb_rng_next(rng) >> 11) * 0x1.0p-53; }
+/* (x >> 11) 2^-53, in [0, 1) */
+static double uniform(qb_rng *rng) { return (double)(rng_next(rng) >> 11) * 0x1.0p-53; }
+
+double qb_rng_uniform(qb_rng *rng) { return uniform(rng); }
+
+/* (x >> 11) 2^-53 + 2^-53, in (0, 1]: its logarithm is finite. */
+static double uniform_pos(qb_rng *rng) { return (double)((rng_next(rng) >> 11) + 1) * 0x1.0p-53; }
+
+/* The ziggurat (prng.h); its tables: K[i] (fast-path bound), W[i] (magnitude scale),
+ * F[i] = f(x_i) and R = r, generated into prng_ziggurat_tables.h. */
+
+/* One attempt on the 64-bit output b, *z set when it is accepted (prng.h steps 1-3). */
+static int zig_attempt(qb_rng *rng, uint64_t b, double *z)
+{
+    const unsigned i = (unsigned)(b & 0xff);
+    const int neg = (int)((b >> 8) & 1);
+    const uint64_t m = (b >> 9) & ((UINT64_C(1) << 52) - 1);
+    const double x = (double)(int64_t)m * QB_ZIG_W[i]; /* m < 2^52: exact conversion */
+    if (m < QB_ZIG_K[i]) {
+        *z = neg ? -x : x; /* 1. the fast path */
+        return 1;
+    }
+    if (i == 0) { /* 2. the tail beyond r: Marsaglia's exponential method */
+        for (;;) {
+            const double t = -log(uniform_pos(rng)) / QB_ZIG_R;
+            const double y = -log(uniform_pos(rng));
+            if (y + y > t * t) {
+                *z = neg ? -(QB_ZIG_R + t) : QB_ZIG_R + t;
+                return 1;
+            }
+        }
+    } else { /* 3. the wedge; product and sum rounded separately (no FMA) */
+        const double dy = uniform(rng) * (QB_ZIG_F[i - 1] - QB_ZIG_F[i]);
+        const double y = QB_ZIG_F[i] + dy;
+        if (y < exp(-0.5 * x * x)) {
+            *z = neg ? -x : x;
+            return 1;
+        }
+    }
+    return 0;
+}
+
+/* +x or -x by the sign bit */
+static const double SIGN[2] = {1.0, -1.0};
+
+/* The rare paths: the attempt on b went past the fast path (kept out of line, so that the
+ * fast path needs no saved registers). */
+#if defined(__GNUC__)
+__attribute__((noinline))
+#endif
+static double zig_slow(qb_rng *rng, uint64_t b)
+{
+    double z;
+    while (!zig_attempt(rng, b, &z))
+        b = rng_next(rng);
+    return z;
+}
 
 double qb_rng_normal(qb_rng *rng)
 {
-    double u1, u2, r, c;
-    if (rng->has_spare) {
-        rng->has_spare = 0;
-        return rng->spare;
-    }
-    u1 = (double)((qb_rng_next(rng) >> 11) + 1) * 0x1.0p-53; /* (0, 1]: log finite */
-    u2 = (double)(qb_rng_next(rng) >> 11) * 0x1.0p-53;
-    r = sqrt(-2.0 * log(u1));
-    c = 6.283185307179586476925286766559 * u2;
-    rng->spare = r * sin(c);
-    rng->has_spare = 1;
-    return r * cos(c);
+    /* the fast path inline (99.2 % of the calls), the rest in zig_slow */
+    const uint64_t b = rng_next(rng);
+    const unsigned i = (unsigned)(b & 0xff);
+    const uint64_t m = (b >> 9) & ((UINT64_C(1) << 52) - 1);
+    if (m < QB_ZIG_K[i]) /* the sign by a multiplication (exact), not a 50 % branch */
+        return (double)(int64_t)m * QB_ZIG_W[i] * SIGN[(b >> 8) & 1];
+    return zig_slow(rng, b);
 }

@@ -81,22 +81,124 @@ class _Xoshiro:
         self.s = acc
 
 
-def test_prng_matches_documented_algorithm(c_output):
+#: A driver of the PRNG alone: `prng_normals SEED STREAM N` writes N qb_rng_normal values
+#: as raw native doubles to stdout.
+PRNG_DRIVER = r"""
+#include <stdio.h>
+#include <stdlib.h>
+#include "qbilateral/prng.h"
+int main(int argc, char **argv)
+{
+    qb_rng r;
+    long i, n;
+    double buf[4096];
+    if (argc != 4)
+        return 2;
+    qb_rng_seed(&r, strtoull(argv[1], NULL, 10), (unsigned)strtoul(argv[2], NULL, 10));
+    n = strtol(argv[3], NULL, 10);
+    for (i = 0; i < n; ++i) {
+        buf[i % 4096] = qb_rng_normal(&r);
+        if (i % 4096 == 4095 || i == n - 1)
+            fwrite(buf, sizeof(double), (size_t)(i % 4096 + 1), stdout);
+    }
+    return 0;
+}
+"""
+
+
+@pytest.fixture(scope="module")
+def prng_driver(cc, tmp_path_factory):
+    d = tmp_path_factory.mktemp("prng")
+    (d / "prng_normals.c").write_text(PRNG_DRIVER)
+    return build_c(cc, [d / "prng_normals.c", CSRC / "src" / "prng.c"], d / "prng_normals")
+
+
+def _c_normals(exe, seed, stream, n):
+    import array
+
+    res = subprocess.run([str(exe), str(seed), str(stream), str(n)], capture_output=True, timeout=120)
+    assert res.returncode == 0, res.stderr
+    a = array.array("d")
+    a.frombytes(res.stdout)
+    assert len(a) == n
+    return a.tolist()
+
+
+def _ziggurat_tables():
+    """K, W, F and R parsed from the generated header (byte-checked against its generator in
+    test_prng_normal.py)."""
+    text = (CSRC / "src" / "prng_ziggurat_tables.h").read_text()
+
+    def body(name):
+        return re.search(rf"{name}\[256\] = \{{(.*?)\}};", text, flags=re.S).group(1)
+
+    k = [int(h, 16) for h in re.findall(r"UINT64_C\((0x[0-9a-f]+)\)", body("QB_ZIG_K"))]
+    w = [float(x) for x in body("QB_ZIG_W").replace("\n", " ").split(",")]
+    f = [float(x) for x in body("QB_ZIG_F").replace("\n", " ").split(",")]
+    r = float(re.search(r"#define QB_ZIG_R (\S+)", text).group(1))
+    assert len(k) == len(w) == len(f) == 256
+    return k, w, f, r
+
+
+class _Ziggurat:
+    """qb_rng_normal as prng.h documents it, on the independent xoshiro above; counts the
+    paths taken."""
+
+    def __init__(self, seed, stream):
+        self.rng = _Xoshiro(seed, stream)
+        self.k, self.w, self.f, self.r = _ziggurat_tables()
+        self.count = {"fast": 0, "tail": 0, "tail_retry": 0, "wedge_accept": 0, "wedge_reject": 0}
+
+    def _u_pos(self):
+        return ((self.rng.next() >> 11) + 1) * 2.0**-53
+
+    def normal(self):
+        import math
+
+        while True:
+            b = self.rng.next()
+            i, s, m = b & 0xFF, (b >> 8) & 1, (b >> 9) & ((1 << 52) - 1)
+            x = float(m) * self.w[i]
+            if m < self.k[i]:
+                self.count["fast"] += 1
+                return -x if s else x
+            if i == 0:
+                while True:
+                    t = -math.log(self._u_pos()) / self.r
+                    y = -math.log(self._u_pos())
+                    if y + y > t * t:
+                        self.count["tail"] += 1
+                        return -(self.r + t) if s else self.r + t
+                    self.count["tail_retry"] += 1
+            u = (self.rng.next() >> 11) * 2.0**-53
+            y = self.f[i] + u * (self.f[i - 1] - self.f[i])
+            if y < math.exp(-0.5 * x * x):
+                self.count["wedge_accept"] += 1
+                return -x if s else x
+            self.count["wedge_reject"] += 1
+
+
+def test_prng_matches_documented_algorithm(c_output, prng_driver):
     lines = {ln.split()[1] + ln.split()[2]: ln.split()[3:] for ln in c_output.stdout.splitlines() if ln.startswith(("PRNG", "NORMAL"))}
     for key, (seed, stream) in {"seed42stream0": (42, 0), "seed42stream2": (42, 2)}.items():
         r = _Xoshiro(seed, stream)
         assert [int(v) for v in lines[key]] == [r.next() for _ in range(4)], key
-    # Box-Muller as documented: u1 = ((x >> 11) + 1) 2^-53, u2 = (x >> 11) 2^-53
-    import math
-
-    r, want = _Xoshiro(7, 0), []
-    for _ in range(2):
-        u1 = ((r.next() >> 11) + 1) * 2.0**-53
-        u2 = (r.next() >> 11) * 2.0**-53
-        rad = math.sqrt(-2.0 * math.log(u1))
-        want += [rad * math.cos(2 * math.pi * u2), rad * math.sin(2 * math.pi * u2)]
-    got = [float(v) for v in lines["seed7stream0"]]
-    assert got == pytest.approx(want, rel=1e-15, abs=0)
+    # the ziggurat as documented, bit for bit: the 4 values of test_sim_core.c, then long
+    # runs of the driver, long enough that every path (tail, its retry, wedge accept and
+    # reject) is taken
+    z = _Ziggurat(7, 0)
+    assert [float(v) for v in lines["seed7stream0"]] == [z.normal() for _ in range(4)]
+    total = dict.fromkeys(z.count, 0)
+    for seed, stream, n in ((7, 0, 100_000), (2024, 3, 100_000)):
+        z = _Ziggurat(seed, stream)
+        want = [z.normal() for _ in range(n)]
+        got = _c_normals(prng_driver, seed, stream, n)
+        bad = [j for j in range(n) if got[j] != want[j]]
+        assert not bad, f"seed {seed} stream {stream}: first mismatch at {bad[0]}: {got[bad[0]]!r} != {want[bad[0]]!r}"
+        assert z.count["fast"] + z.count["tail"] + z.count["wedge_accept"] == n
+        total = {key: total[key] + z.count[key] for key in total}
+    # (these seeds: fast 198 394, tail 46 with 2 retries, wedge 1 560 accepted, 1 362 rejected)
+    assert all(v > 0 for v in total.values()), total
 
 
 def _strip_comments(src: str) -> str:
