@@ -59,6 +59,44 @@ static int master_period_ok(qb_sim *s, int *sigma)
     return fr * omm >= s->fric_thr[M] + ts * A;
 }
 
+/* The slave's sub-steps from i in one mode (contact c, friction region with x = om / v_c in
+ * [xlo, xhi]) while each end stays in it (and, pull, no stage force of the no-pull wall is
+ * negative); returns the first sub-step it did not take.  pull and with_af (the
+ * accelerometer filter is advanced) are constants at every call, so the compiler makes
+ * one tight loop of each combination. */
+typedef struct {
+    const qb_sim_linstep *L;
+    double A[3], F[3];
+    double bs, W0, wall, ke, de, ivc, xlo, xhi;
+    int c;
+} slave_run_args;
+
+static inline int slave_run(const slave_run_args *a, int i, int n, double *pth, double *pom, double *paf,
+                            const int pull, const int with_af)
+{
+    const qb_sim_linstep *L = a->L;
+    const double bs = a->bs, wall = a->wall;
+    double th = *pth, om = *pom, af = *paf;
+    for (; i < n; ++i) {
+        const double *t = L->b + 6 * i;
+        const double th1 = (L->p_th[0] * th + L->p_th[1] * om) + (a->A[0] + t[0] * bs);
+        const double om1 = (L->p_om[0] * th + L->p_om[1] * om) + (a->A[1] + t[1] * bs);
+        const double x = om1 * a->ivc;
+        if ((th1 > wall) != a->c || !(x >= a->xlo && x <= a->xhi))
+            break;
+        if (pull && lin_pulls(L, a->F, t, bs, th, om, a->ke * (th - wall) + a->de * om))
+            break;
+        if (with_af)
+            af = a->W0 * af + ((L->p_af[0] * th + L->p_af[1] * om) + (a->A[2] + t[2] * bs));
+        th = th1;
+        om = om1;
+    }
+    *pth = th;
+    *pom = om;
+    *paf = af;
+    return i;
+}
+
 void qbsim_integrate_rk4_pwl(qb_sim *s)
 {
     const qb_sim_params *p = s->p;
@@ -71,6 +109,7 @@ void qbsim_integrate_rk4_pwl(qb_sim *s)
     const qb_sim_linstep *LS[2][3];
     double th = s->th[S], om = s->om[S], af = s->af[S];
     double thm = s->th[M], omm = s->om[M], afm = s->af[M];
+    const int with_af = !p->accel.absent;
     int i, r, sigma, master_sub = 0;
     /* the slave's maps by (contact, region + 1); their per-period constants are formed for
      * the modes the period visits (below) */
@@ -106,7 +145,8 @@ void qbsim_integrate_rk4_pwl(qb_sim *s)
             const double o1 = (Q[1][0] * thm + Q[1][1] * omm) + ((Q[1][2] * w0 + Q[1][3] * wh) + Q[1][4] * w1);
             if (fric_region(s, M, o1) != fm)
                 break;
-            afm = W0 * afm + ((Q[2][0] * thm + Q[2][1] * omm) + ((Q[2][2] * w0 + Q[2][3] * wh) + Q[2][4] * w1));
+            if (with_af)
+                afm = W0 * afm + ((Q[2][0] * thm + Q[2][1] * omm) + ((Q[2][2] * w0 + Q[2][3] * wh) + Q[2][4] * w1));
             thm = t1;
             omm = o1;
         }
@@ -121,22 +161,25 @@ void qbsim_integrate_rk4_pwl(qb_sim *s)
         const int c = th > wall, rs = region_of(s, S, om) + 1, pull = c && no_pull;
         const qb_sim_linstep *L = LS[c][rs];
         const double ue = rs == 1 ? as : as - tcs * (double)(rs - 1); /* u[k] - tau_c sigma */
-        double A[3], F[3];
-        lin_consts(L, ue, A);
+        slave_run_args a;
+        a.L = L;
+        lin_consts(L, ue, a.A);
         if (pull)
-            lin_force_consts(L, ue, F);
-        for (; i < n; ++i) {
-            const double *t = L->b + 6 * i;
-            double th1, om1, af1;
-            lin_step(L, A, t, bs, W0, th, om, af, &th1, &om1, &af1);
-            if ((th1 > wall) != c || region_of(s, S, om1) + 1 != rs)
-                break;
-            if (pull && lin_pulls(L, F, t, bs, th, om, ke * (th - wall) + de * om))
-                break;
-            th = th1;
-            om = om1;
-            af = af1;
-        }
+            lin_force_consts(L, ue, a.F);
+        a.bs = bs;
+        a.W0 = W0;
+        a.wall = wall;
+        a.ke = ke;
+        a.de = de;
+        a.ivc = s->inv_vc[S];
+        a.c = c;
+        /* the region test of fric_region as one closed interval of x = om / v_c */
+        a.xlo = !s->fric_lin[S] ? -HUGE_VAL : (rs == 2 ? 1.0 : (rs == 1 ? nextafter(-1.0, 0.0) : -HUGE_VAL));
+        a.xhi = !s->fric_lin[S] ? HUGE_VAL : (rs == 0 ? -1.0 : (rs == 1 ? nextafter(1.0, 0.0) : HUGE_VAL));
+        if (pull)
+            i = with_af ? slave_run(&a, i, n, &th, &om, &af, 1, 1) : slave_run(&a, i, n, &th, &om, &af, 1, 0);
+        else
+            i = with_af ? slave_run(&a, i, n, &th, &om, &af, 0, 1) : slave_run(&a, i, n, &th, &om, &af, 0, 0);
         if (i < n) { /* the sub-step the affine map may not take */
             general_substep(s, S, &th, &om, &af, i);
             s->n_general[S] += 1;
