@@ -43,8 +43,9 @@ static int64_t layout(const qb_sim_params *p, double *w, qb_sim *s, double **ctr
         TAKE(s->lin_m.G, 3 * n_grid);
         TAKE(s->lin_tab, 24 * p->substeps);
         TAKE(s->wgrid, n_grid);
+        TAKE(s->mband_om, QB_SIM_BAND_PARAMS * p->substeps);
     } else {
-        off += 9 * (int64_t)n_grid + 24 * (int64_t)p->substeps + 2 * p->ctrl.n_in + 4;
+        off += 9 * (int64_t)n_grid + (24 + QB_SIM_BAND_PARAMS) * (int64_t)p->substeps + 2 * p->ctrl.n_in + 4;
     }
 #undef TAKE
     return off;

@@ -225,6 +225,8 @@ QBSIM_INTERNAL void qbsim_press_poly_init(qb_sim *s);
 QBSIM_INTERNAL void qbsim_operator_grid(qb_sim *s);
 /* sim_grid.c: fast == 3, the master's op_var and grid part of its period map, on demand. */
 QBSIM_INTERNAL void qbsim_master_grid_terms(qb_sim *s);
+/* sim_pwl.c: the master's band-period tables (fast == 3, after its sub-step maps). */
+QBSIM_INTERNAL void qbsim_pwl_master_band_init(qb_sim *s);
 /* sim_pwl.c: RK4 over the period with the saturated-linear friction model (fast == 3). */
 QBSIM_INTERNAL void qbsim_integrate_rk4_pwl(qb_sim *s);
 

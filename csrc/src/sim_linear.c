@@ -281,6 +281,7 @@ void qbsim_fast_init(qb_sim *s)
         lin_raw_build(&r, -p->op.stiffness / Jm, -((s->B[M] + p->op.damping) + cb) / Jm, h, 0.0,
                       s->acc_k, s->acc_weights, 0.0, 0.0, 0.0);
         master_sub_store(s, 1, &r);
+        qbsim_pwl_master_band_init(s);
     }
     lin_raw_build(&r, 0.0, -s->B[S] / Js, h, 0.0, s->acc_k, s->acc_weights, 0.0, 0.0, 0.0);
     slave_fold(s, &s->lin_free, s->lin_tab, &r);

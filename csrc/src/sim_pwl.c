@@ -97,6 +97,78 @@ static inline int slave_run(const slave_run_args *a, int i, int n, double *pth, 
     return i;
 }
 
+/* The master in the band over a whole period, where its operator input is a polynomial
+ * (sim_grid.c): its sub-step map there (lin_msub[1]) is one linear map of the parameters q =
+ * (th, om, u[k], lag - u[k], e_0 .. e_5), since the sub-step input on the grid is w_j =
+ * u[k] + (lag - u[k]) d_j + sum_n e_n v_j^n; running the sub-step recursion once per unit
+ * parameter (the loop's own arithmetic) gives the coefficients of om at every sub-step's end
+ * and of the state at the period's end.  A period is taken this way when every sub-step end
+ * is in the band -- the test the sub-step loop makes -- and by the sub-steps otherwise. */
+void qbsim_pwl_master_band_init(qb_sim *s)
+{
+    const double(*Q)[5] = (const double(*)[5])s->lin_msub[1];
+    const double W0 = s->acc_weights[0];
+    const int n = s->n_sub, ng = s->n_grid;
+    int k, i, m;
+    for (k = 0; k < QB_SIM_BAND_PARAMS; ++k) {
+        double th = k == 0 ? 1.0 : 0.0, om = k == 1 ? 1.0 : 0.0, af = 0.0, w[3];
+        for (i = 0; i < n; ++i) {
+            double t1, o1;
+            for (m = 0; m < 3; ++m) {
+                const int j = 2 * i + m;
+                w[m] = k == 2 ? 1.0 : (k == 3 ? s->decay[j] : (k >= 4 ? pow((double)j / (double)(ng - 1), (double)(k - 4)) : 0.0));
+            }
+            t1 = (Q[0][0] * th + Q[0][1] * om) + ((Q[0][2] * w[0] + Q[0][3] * w[1]) + Q[0][4] * w[2]);
+            o1 = (Q[1][0] * th + Q[1][1] * om) + ((Q[1][2] * w[0] + Q[1][3] * w[1]) + Q[1][4] * w[2]);
+            af = W0 * af + ((Q[2][0] * th + Q[2][1] * om) + ((Q[2][2] * w[0] + Q[2][3] * w[1]) + Q[2][4] * w[2]));
+            th = t1;
+            om = o1;
+            s->mband_om[i * QB_SIM_BAND_PARAMS + k] = om;
+        }
+        s->mband_end[0][k] = th;
+        s->mband_end[1][k] = om;
+        s->mband_end[2][k] = af;
+    }
+    s->mband_end[0][QB_SIM_BAND_PARAMS] = s->mband_end[1][QB_SIM_BAND_PARAMS] = 0.0;
+    s->mband_end[2][QB_SIM_BAND_PARAMS] = pow(W0, (double)n);
+}
+
+/* The master's period in the band by the tables above; 0 (nothing written) when a sub-step
+ * end leaves the band. */
+static int master_band_period(qb_sim *s, double u, double b, int with_af)
+{
+    double q[QB_SIM_BAND_PARAMS];
+    const double ivc = s->inv_vc[M];
+    int i, k, o;
+    q[0] = s->th[M];
+    q[1] = s->om[M];
+    q[2] = u;
+    q[3] = b;
+    for (k = 0; k < QB_SIM_POLY_LEN; ++k)
+        q[4 + k] = s->op_e[k];
+    for (i = 0; i < s->n_sub; ++i) {
+        const double *r = s->mband_om + i * QB_SIM_BAND_PARAMS;
+        double om = 0.0, x;
+        for (k = 0; k < QB_SIM_BAND_PARAMS; ++k)
+            om += r[k] * q[k];
+        x = om * ivc;
+        if (!(x > -1.0 && x < 1.0))
+            return 0;
+    }
+    for (o = 0; o < (with_af ? 3 : 2); ++o) {
+        double z = o == 2 ? s->mband_end[2][QB_SIM_BAND_PARAMS] * s->af[M] : 0.0;
+        for (k = 0; k < QB_SIM_BAND_PARAMS; ++k)
+            z += s->mband_end[o][k] * q[k];
+        if (o == 0)
+            s->th[M] = z;
+        else if (o == 1)
+            s->om[M] = z;
+        else
+            s->af[M] = z;
+    }
+    return 1;
+}
+
 void qbsim_integrate_rk4_pwl(qb_sim *s)
 {
     const qb_sim_params *p = s->p;
@@ -123,6 +195,9 @@ void qbsim_integrate_rk4_pwl(qb_sim *s)
         s->th[M] = zm[0];
         s->om[M] = zm[1];
         s->af[M] = zm[2];
+    } else if (s->fric_lin[M] && s->poly_ok && fric_region(s, M, omm) == 0 &&
+               master_band_period(s, am, bm, with_af)) {
+        /* the master's period in the band, by its tables (above) */
     } else { /* the master's state-free input on the grid: drive torque + operator */
         const double kh = p->op.stiffness, kd = p->op.damping * p->op.damping_intended;
         int j;

@@ -125,6 +125,8 @@ typedef struct {
 /** Coefficients of a polynomial operator input over one period, e(v) = sum_n e_n v^n,
  *  v = (t - t_k) / Ts in [0, 1] (the press cycle's quintic segments, sim_grid.c). */
 #define QB_SIM_POLY_LEN 6
+/** The master's band-period parameters: th, om, u[k], lag - u[k], e_0 .. e_5. */
+#define QB_SIM_BAND_PARAMS (4 + QB_SIM_POLY_LEN)
 
 /** The master over one period: (th, om, a_f) at its end = P (th, om, a_f) + ga u[k] +
  *  gb (lag - u[k]) + gc + x, where x = sum_j G_j e_j is the operator's part (e_j = Kh th_int
@@ -180,6 +182,12 @@ typedef struct {
     qb_sim_linstep lin_free_band, lin_contact_band;
     double lin_msub[2][3][5];
     double *wgrid; /* workspace (n_grid): the master's state-free input on the grid */
+    /* the master's period in the band with a polynomial operator input (sim_pwl.c): om at
+     * the end of sub-step i = mband_om[i][.] . q and the state at the period's end =
+     * mband_end[.] . q (+ mband_end[2][10] a_f for a_f), q = (th, om, u[k], lag - u[k],
+     * e_0 .. e_5) at the period's start */
+    double *mband_om; /* workspace (QB_SIM_BAND_PARAMS x n_sub) */
+    double mband_end[3][QB_SIM_BAND_PARAMS + 1];
     /* the operator's signals of the current period (sim_grid.c): grid_ok = 0 when only grid
      * point 0 of thi/thid/tauh is filled (the fast paths then have the polynomial op_e of
      * the operator input and fill the grid on demand, qbsim_operator_grid) */
