@@ -290,8 +290,10 @@ int qb_sim_step(qb_sim *s)
 
 void qb_sim_log(qb_sim *s, double *out, int64_t row, int64_t n_rows)
 {
+    /* signal-major: signal i of this row at o[i * n_rows] */
     const qb_sim_params *p = s->p;
-    double col[QB_LOG_N_SIGNALS];
+    double *o = out + row;
+    const int64_t R = n_rows;
     double tau_a[2], F, thdd_m;
     int contact, i;
     for (i = 0; i < 2; ++i)
@@ -300,32 +302,30 @@ void qb_sim_log(qb_sim *s, double *out, int64_t row, int64_t n_rows)
     F = qb_operator_torque(&p->op, s->th[M], s->om[M], s->thi[0], s->thid[0], s->tauh[0]);
     thdd_m = rotor_num(s, M, tau_a[M], -F, s->om[M]) * s->inv_J[M];
     contact = s->th[S] > s->wall;
-    col[QB_LOG_T] = (double)s->k * p->ts;
-    col[QB_LOG_TH_M] = s->th[M];
-    col[QB_LOG_TH_S] = s->th[S];
-    col[QB_LOG_OM_M] = s->om[M];
-    col[QB_LOG_OM_S] = s->om[S];
-    col[QB_LOG_ENC_M] = s->enc[M];
-    col[QB_LOG_ENC_S] = s->enc[S];
-    col[QB_LOG_ACC_MEAS_M] = p->accel.absent ? NAN : s->acc_meas[M];
-    col[QB_LOG_ACC_MEAS_S] = p->accel.absent ? NAN : s->acc_meas[S];
-    col[QB_LOG_V_EST_M] = s->v_est[M];
-    col[QB_LOG_V_EST_S] = s->v_est[S];
-    col[QB_LOG_TAU_FB_M] = s->tau_fb[M];
-    col[QB_LOG_TAU_FB_S] = s->tau_fb[S];
-    col[QB_LOG_TAU_FF_M] = s->tau_ff[M];
-    col[QB_LOG_TAU_FF_S] = s->tau_ff[S];
-    col[QB_LOG_TAU_APPLIED_M] = tau_a[M];
-    col[QB_LOG_TAU_APPLIED_S] = tau_a[S];
-    col[QB_LOG_TAU_REAC_M] = -F + p->op.inertia * thdd_m;
-    col[QB_LOG_TAU_REAC_S] = contact ? qb_env_torque(&p->env, s->th[S], s->om[S]) : 0.0;
-    col[QB_LOG_RFOB_M] = s->rfob_est[M];
-    col[QB_LOG_RFOB_S] = s->rfob_est[S];
-    col[QB_LOG_TH_INT] = s->thi[0];
-    col[QB_LOG_TAU_OP] = s->tauh[0];
-    col[QB_LOG_CONTACT] = contact ? 1.0 : 0.0;
-    for (i = 0; i < QB_LOG_N_SIGNALS; ++i)
-        out[(int64_t)i * n_rows + row] = col[i];
+    o[QB_LOG_T * R] = (double)s->k * p->ts;
+    o[QB_LOG_TH_M * R] = s->th[M];
+    o[QB_LOG_TH_S * R] = s->th[S];
+    o[QB_LOG_OM_M * R] = s->om[M];
+    o[QB_LOG_OM_S * R] = s->om[S];
+    o[QB_LOG_ENC_M * R] = s->enc[M];
+    o[QB_LOG_ENC_S * R] = s->enc[S];
+    o[QB_LOG_ACC_MEAS_M * R] = p->accel.absent ? NAN : s->acc_meas[M];
+    o[QB_LOG_ACC_MEAS_S * R] = p->accel.absent ? NAN : s->acc_meas[S];
+    o[QB_LOG_V_EST_M * R] = s->v_est[M];
+    o[QB_LOG_V_EST_S * R] = s->v_est[S];
+    o[QB_LOG_TAU_FB_M * R] = s->tau_fb[M];
+    o[QB_LOG_TAU_FB_S * R] = s->tau_fb[S];
+    o[QB_LOG_TAU_FF_M * R] = s->tau_ff[M];
+    o[QB_LOG_TAU_FF_S * R] = s->tau_ff[S];
+    o[QB_LOG_TAU_APPLIED_M * R] = tau_a[M];
+    o[QB_LOG_TAU_APPLIED_S * R] = tau_a[S];
+    o[QB_LOG_TAU_REAC_M * R] = -F + p->op.inertia * thdd_m;
+    o[QB_LOG_TAU_REAC_S * R] = contact ? qb_env_torque(&p->env, s->th[S], s->om[S]) : 0.0;
+    o[QB_LOG_RFOB_M * R] = s->rfob_est[M];
+    o[QB_LOG_RFOB_S * R] = s->rfob_est[S];
+    o[QB_LOG_TH_INT * R] = s->thi[0];
+    o[QB_LOG_TAU_OP * R] = s->tauh[0];
+    o[QB_LOG_CONTACT * R] = contact ? 1.0 : 0.0;
 }
 
 int qb_sim_run(const qb_sim_params *p, double *work, int64_t work_len, double *out, int64_t n_rows,

@@ -32,25 +32,32 @@ void qb_ss_reset(qb_ss *blk)
 
 void qb_ss_step(qb_ss *blk, const double *y, double *v)
 {
+    /* Local restrict pointers: the outputs (v, the scratch) never overlap the coefficients
+     * or the inputs, and saying so lets the compiler keep the row pointers and x, y in
+     * registers instead of reloading them after every store. */
     const int n = blk->n_states, m = blk->n_in, p = blk->n_out;
-    double *x = blk->state;
-    double *x_next = blk->state + n; /* scratch: x must stay intact until all rows are done */
+    const double *restrict A = blk->A, *restrict B = blk->B;
+    const double *restrict C = blk->C, *restrict D = blk->D;
+    double *restrict x = blk->state;
+    double *restrict x_next = blk->state + n; /* scratch: x stays intact until all rows are done */
     int i, j;
 
     for (i = 0; i < p; ++i) {
+        const double *restrict c = C + i * n, *restrict d = D + i * m;
         double acc = 0.0;
         for (j = 0; j < n; ++j)
-            acc += blk->C[i * n + j] * x[j];
+            acc += c[j] * x[j];
         for (j = 0; j < m; ++j)
-            acc += blk->D[i * m + j] * y[j];
+            acc += d[j] * y[j];
         v[i] = acc;
     }
     for (i = 0; i < n; ++i) {
+        const double *restrict a = A + i * n, *restrict b = B + i * m;
         double acc = 0.0;
         for (j = 0; j < n; ++j)
-            acc += blk->A[i * n + j] * x[j];
+            acc += a[j] * x[j];
         for (j = 0; j < m; ++j)
-            acc += blk->B[i * m + j] * y[j];
+            acc += b[j] * y[j];
         x_next[i] = acc;
     }
     for (i = 0; i < n; ++i)
