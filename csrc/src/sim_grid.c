@@ -98,7 +98,7 @@ static void signal_fill(qb_signal *g, double t, double *x, double *dx)
  * so th_int(v) = sum_n c_n v^n with c_n = dx a_n r^n (+ x_s in c_0), and th_int'(v) =
  * (dx / T) sum_n (n + 1) a_{n+1} r^n v^n.  So e_n = K1_n a_n + K2_n a_{n+1} (+ kx x_s in e_0)
  * with the segment's constants K1_n = kx dx r^n, K2_n = kd (dx / T) (n + 1) r^n
- * (qbsim_press_poly_init).  Returns 0 (grid needed) where the grid straddles a segment
+ * (qbsim_press_poly_init).  Returns 2 for a constant (hold, rest), 1 for a quintic, 0 (grid needed) where the grid straddles a segment
  * boundary or a cycle's end; *x0, *dx0: the values at grid point 0 by press_fill's
  * expressions. */
 void qbsim_press_poly_init(qb_sim *s)
@@ -140,7 +140,7 @@ static int press_poly(const qb_sim *s, double t0, double kx, double e[QB_SIM_POL
         *x0 = sa == 1 ? p->x1 : p->x0;
         *dx0 = 0.0;
         e[0] = kx * *x0;
-        return 1;
+        return 2;
     }
     press_fill_point(p, a, x0, dx0);
     K = s->press_k[sa == 0 ? 0 : 1];
@@ -205,9 +205,11 @@ void qbsim_operator_signals(qb_sim *s, double t)
         qbsim_operator_grid(s);
         return;
     }
+    s->op_const = 0;
     if (p->op.motion.type == QB_SIGNAL_PRESS && p->op.torque.type == QB_SIGNAL_ZERO &&
-        press_poly(s, t, kh, s->op_e, &s->thi[0], &s->thid[0])) {
+        (s->op_const = press_poly(s, t, kh, s->op_e, &s->thi[0], &s->thid[0])) != 0) {
         double var = 0.0;
+        s->op_const = s->op_const == 2;
         for (o = 0; o < 3; ++o) {
             double acc = 0.0;
             int n;

@@ -145,6 +145,22 @@ static void slave_fold(const qb_sim *s, qb_sim_linstep *L, double *tab, const li
                 ij * ((r->f_u[k + 1][0] * d[0] + r->f_u[k + 1][1] * d[1]) + r->f_u[k + 1][2] * d[2]);
     }
     L->b = tab;
+    { /* the no-pull pre-test's constants (sim_pwl.c) */
+        const qb_env_params *e = &s->p->env;
+        const double ke = e->type == QB_ENV_KELVIN_VOIGT ? e->stiffness : 0.0;
+        const double de = e->type == QB_ENV_KELVIN_VOIGT ? e->damping : 0.0;
+        L->pull_a = L->pull_b = 0.0;
+        for (k = 0; k < 3; ++k) {
+            const double da = fabs(L->f_y[k][0] - ke), db = fabs(L->f_y[k][1] - de);
+            L->pull_a = da > L->pull_a ? da : L->pull_a;
+            L->pull_b = db > L->pull_b ? db : L->pull_b;
+            L->pull_t[k] = 0.0;
+            for (i = 0; i < s->n_sub; ++i) {
+                const double t = fabs(tab[6 * i + 3 + k]);
+                L->pull_t[k] = t > L->pull_t[k] ? t : L->pull_t[k];
+            }
+        }
+    }
 }
 
 /* The master's period map: the n sub-step maps composed (backwards, so O(n)). */

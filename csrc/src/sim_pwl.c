@@ -68,9 +68,30 @@ typedef struct {
     const qb_sim_linstep *L;
     double A[3], F[3];
     double bs, W0, wall, ke, de, ivc, xlo, xhi;
+    double pull_g; /* the no-pull pre-test's constant part for this period (below) */
     int c;
 } slave_run_args;
 
+/* The no-pull pre-test: with th = wall + d, a stage force of lin_pulls is
+ *   f_k = f0 + (f_y[k][0] - Ke) d + (f_y[k][1] - De) om + (F_k + f_y[k][0] wall) + f_b[k] b,
+ * f0 = Ke d + De om the force at the sub-step's start, so f0 >= pull_a |d| + pull_b |om| +
+ * pull_g, pull_g = max_k (|F_k + f_y[k][0] wall| + max_i |f_b[k]| |b|) + a rounding margin,
+ * means no stage force is negative, and the three stage forces need not be formed. */
+static double pull_constant(const qb_sim_linstep *L, const double F[3], double wall, double b, double ke)
+{
+    double g = 0.0;
+    int k;
+    for (k = 0; k < 3; ++k) {
+        const double v = fabs(F[k] + L->f_y[k][0] * wall) + L->pull_t[k] * fabs(b);
+        g = v > g ? v : g;
+    }
+    /* the computed forces carry a few ulps of their largest term (~ Ke |wall|) */
+    return g + 1e-12 * (ke * fabs(wall) + fabs(F[0]) + fabs(F[1]) + fabs(F[2]) + 1e-300);
+}
+
+#if defined(__GNUC__)
+__attribute__((always_inline))
+#endif
 static inline int slave_run(const slave_run_args *a, int i, int n, double *pth, double *pom, double *paf,
                             const int pull, const int with_af)
 {
@@ -84,8 +105,12 @@ static inline int slave_run(const slave_run_args *a, int i, int n, double *pth, 
         const double x = om1 * a->ivc;
         if ((th1 > wall) != a->c || !(x >= a->xlo && x <= a->xhi))
             break;
-        if (pull && lin_pulls(L, a->F, t, bs, th, om, a->ke * (th - wall) + a->de * om))
-            break;
+        if (pull) {
+            const double d = th - wall, f0 = a->ke * d + a->de * om;
+            if (!(f0 >= (L->pull_a * fabs(d) + L->pull_b * fabs(om)) + a->pull_g) &&
+                lin_pulls(L, a->F, t, bs, th, om, f0))
+                break;
+        }
         if (with_af)
             af = a->W0 * af + ((L->p_af[0] * th + L->p_af[1] * om) + (a->A[2] + t[2] * bs));
         th = th1;
@@ -139,6 +164,8 @@ static int master_band_period(qb_sim *s, double u, double b, int with_af)
 {
     double q[QB_SIM_BAND_PARAMS];
     const double ivc = s->inv_vc[M];
+    /* a constant input (hold, rest): e_1..e_5 = 0, their columns need no products */
+    const int np = s->op_const ? 5 : QB_SIM_BAND_PARAMS;
     int i, k, o;
     q[0] = s->th[M];
     q[1] = s->om[M];
@@ -149,7 +176,7 @@ static int master_band_period(qb_sim *s, double u, double b, int with_af)
     for (i = 0; i < s->n_sub; ++i) {
         const double *r = s->mband_om + i * QB_SIM_BAND_PARAMS;
         double om = 0.0, x;
-        for (k = 0; k < QB_SIM_BAND_PARAMS; ++k)
+        for (k = 0; k < np; ++k)
             om += r[k] * q[k];
         x = om * ivc;
         if (!(x > -1.0 && x < 1.0))
@@ -157,7 +184,7 @@ static int master_band_period(qb_sim *s, double u, double b, int with_af)
     }
     for (o = 0; o < (with_af ? 3 : 2); ++o) {
         double z = o == 2 ? s->mband_end[2][QB_SIM_BAND_PARAMS] * s->af[M] : 0.0;
-        for (k = 0; k < QB_SIM_BAND_PARAMS; ++k)
+        for (k = 0; k < np; ++k)
             z += s->mband_end[o][k] * q[k];
         if (o == 0)
             s->th[M] = z;
@@ -239,8 +266,10 @@ void qbsim_integrate_rk4_pwl(qb_sim *s)
         slave_run_args a;
         a.L = L;
         lin_consts(L, ue, a.A);
-        if (pull)
+        if (pull) {
             lin_force_consts(L, ue, a.F);
+            a.pull_g = pull_constant(L, a.F, wall, bs, ke);
+        }
         a.bs = bs;
         a.W0 = W0;
         a.wall = wall;

@@ -119,6 +119,9 @@ typedef struct {
     double p_th[2], p_om[2], p_af[2];
     double a_th, a_om, a_af, c_th, c_om, c_af;
     double f_y[3][2], f_a[3], f_c[3];
+    /* bound of the stage forces' distance from the start force (sim_pwl.c, no-pull test):
+     * max_k |f_y[k][0] - Ke|, max_k |f_y[k][1] - De|, max_i |f_b[k]| per stage k */
+    double pull_a, pull_b, pull_t[3];
     const double *b; /* workspace, 6 per sub-step i: b_th, b_om, b_af, f_b[3] */
 } qb_sim_linstep;
 
@@ -192,6 +195,7 @@ typedef struct {
      * point 0 of thi/thid/tauh is filled (the fast paths then have the polynomial op_e of
      * the operator input and fill the grid on demand, qbsim_operator_grid) */
     int grid_ok, poly_ok;            /* poly_ok: op_e holds this period's input */
+    int op_const;                    /* 1: and it is a constant (e_1 .. e_5 = 0) */
     double t_period;                 /* t_k of the current period [s] */
     double op_e[QB_SIM_POLY_LEN];    /* e(v) = Kh th_int + Dh c th_int' + tau_h [N m] */
     double press_k[2][2][QB_SIM_POLY_LEN]; /* approach, release: K1, K2 (sim_grid.c) */
