@@ -158,6 +158,9 @@ static int press_poly(const qb_sim *s, double t0, double kx, double e[QB_SIM_POL
     return 1;
 }
 
+/* the explicit six-term sums in qbsim_operator_signals are written for this length */
+typedef char qbsim_poly_len_is_6[QB_SIM_POLY_LEN == 6 ? 1 : -1];
+
 /* max_j |e_j - e_0| of the operator input e = Kh th_int + Dh c th_int' + tau_h on the grid. */
 static double operator_variation(const qb_sim *s)
 {
@@ -208,18 +211,19 @@ void qbsim_operator_signals(qb_sim *s, double t)
     s->op_const = 0;
     if (p->op.motion.type == QB_SIGNAL_PRESS && p->op.torque.type == QB_SIGNAL_ZERO &&
         (s->op_const = press_poly(s, t, kh, s->op_e, &s->thi[0], &s->thid[0])) != 0) {
-        double var = 0.0;
+        const double *e = s->op_e;
         s->op_const = s->op_const == 2;
-        for (o = 0; o < 3; ++o) {
-            double acc = 0.0;
-            int n;
-            for (n = 0; n < QB_SIM_POLY_LEN; ++n)
-                acc += L->mom[o][n] * s->op_e[n];
-            L->x[o] = acc;
+        if (s->op_const) { /* e_1 .. e_5 = 0 */
+            for (o = 0; o < 3; ++o)
+                L->x[o] = L->mom[o][0] * e[0];
+            s->op_var = 0.0;
+        } else {
+            for (o = 0; o < 3; ++o) {
+                const double *m = L->mom[o];
+                L->x[o] = ((m[0] * e[0] + m[1] * e[1]) + (m[2] * e[2] + m[3] * e[3])) + (m[4] * e[4] + m[5] * e[5]);
+            }
+            s->op_var = ((fabs(e[1]) + fabs(e[2])) + (fabs(e[3]) + fabs(e[4]))) + fabs(e[5]);
         }
-        for (i = 1; i < QB_SIM_POLY_LEN; ++i)
-            var += fabs(s->op_e[i]);
-        s->op_var = var;
         s->poly_ok = 1;
         return;
     }
