@@ -14,7 +14,15 @@ file(GLOB QB_CORE_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/csrc/src
 add_library(qbcore SHARED ${QB_CORE_SOURCES})
 target_include_directories(qbcore PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/csrc/include)
 if(CMAKE_C_COMPILER_ID MATCHES "GNU|Clang")
-  target_compile_options(qbcore PRIVATE -Wall -Wextra -pedantic -O2)
+  # -fno-semantic-interposition: calls between the core's own exported functions bind
+  # inside the library (no PLT), so that link-time optimization may inline them (the
+  # sampled part's small blocks: observers, actuator, controller)
+  target_compile_options(qbcore PRIVATE -Wall -Wextra -pedantic -O2 -fno-semantic-interposition)
+endif()
+include(CheckIPOSupported)
+check_ipo_supported(RESULT QB_IPO_OK OUTPUT QB_IPO_MSG LANGUAGES C)
+if(QB_IPO_OK)
+  set_property(TARGET qbcore PROPERTY INTERPROCEDURAL_OPTIMIZATION TRUE)
 endif()
 find_library(MATH_LIBRARY m)
 if(MATH_LIBRARY)

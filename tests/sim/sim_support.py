@@ -41,3 +41,8 @@ def cc():
     if exe is None:
         pytest.skip("no C compiler on PATH")
     return exe
+
+
+#: The smooth (tanh) friction regularization on both sides and in the feed-forward, for
+#: tests of the tanh paths on the paper's scenario files (which use "linear_saturated").
+TANH = {"plant.master.friction_model": "tanh", "plant.slave.friction_model": "tanh", "feedforward.friction_model": "tanh"}

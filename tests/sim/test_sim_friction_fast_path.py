@@ -16,7 +16,7 @@ from qbilateral.experiments.scenarios import load_experiment, method_config
 from qbilateral.sim import ScenarioConfig, build_params
 from qbilateral.sim import _native as N
 
-from sim_support import ROOT, native  # noqa: F401 (fixture)
+from sim_support import ROOT, TANH, native  # noqa: F401 (fixture)
 
 _P = ctypes.POINTER(ctypes.c_double)
 
@@ -53,9 +53,10 @@ def _compare(fast, gen, names=("th_m", "th_s")):
 
 @pytest.mark.parametrize("method", [1, 2])
 def test_paper_case1_fast_equals_general(native, method):
-    # scenarios/case1_aluminium.toml as it is: Coulomb friction and its feed-forward, the
+    # scenarios/case1_aluminium.toml with tanh friction: Coulomb friction and its feed-forward, the
     # aluminium Kelvin-Voigt no-pull wall, two press cycles (7 s): contacts and reversals.
     cfg, des = method_config(load_experiment(ROOT / "scenarios" / "case1_aluminium.toml"), method)
+    cfg = cfg.replace(**TANH)
     assert cfg.plant.master.coulomb > 0 and cfg.plant.slave.coulomb > 0 and cfg.feedforward.coulomb > 0
     fast, ng_fast, total = run_counted(cfg, des, False)
     gen, ng_gen, _ = run_counted(cfg, des, True)

@@ -17,7 +17,7 @@ from qbilateral._errors import ParameterError
 from qbilateral.experiments.scenarios import load_experiment, method_config
 from qbilateral.sim import ScenarioConfig, simulate
 
-from sim_support import ROOT, native  # noqa: F401 (fixture)
+from sim_support import ROOT, TANH, native  # noqa: F401 (fixture)
 from test_sim_friction_fast_path import _compare, run_counted
 
 LINSAT = {"plant.master.friction_model": "linear_saturated", "plant.slave.friction_model": "linear_saturated"}
@@ -51,7 +51,7 @@ def test_paper_case1_linear_saturated_fast_equals_general(native, method):
 def test_linear_saturated_differs_from_tanh_but_little(native):
     # same scenario, the two regularizations: different models, close trajectories
     cfg, des = method_config(load_experiment(ROOT / "scenarios" / "case1_aluminium.toml"), 2)
-    cfg = cfg.replace(**{"timing.duration": 2.0})
+    cfg = cfg.replace(**TANH, **{"timing.duration": 2.0})
     a, b = simulate(cfg, des), simulate(cfg.replace(**LINSAT), des)
     d = np.max(np.abs(a["th_s"] - b["th_s"])) / np.max(np.abs(a["th_s"]))
     assert 0 < d < 0.05, d
@@ -142,7 +142,7 @@ def test_mixed_models_run_on_the_general_path(native):
     # tanh on the master beside the saturated-linear slave: no fast path (documented), and
     # the same as the forced general path bit for bit
     cfg, des = method_config(load_experiment(ROOT / "scenarios" / "case1_aluminium.toml"), 2)
-    cfg = cfg.replace(**{"timing.duration": 1.5, "plant.slave.friction_model": "linear_saturated"})
+    cfg = cfg.replace(**TANH, **{"timing.duration": 1.5, "plant.slave.friction_model": "linear_saturated"})
     fast, ng_fast, total = run_counted(cfg, des, False)
     gen, ng_gen, _ = run_counted(cfg, des, True)
     assert ng_fast == ng_gen == (total, total)

@@ -13,14 +13,14 @@ import pytest
 
 from qbilateral.experiments.scenarios import load_experiment, method_config
 
-from sim_support import ROOT, native  # noqa: F401 (fixture)
+from sim_support import ROOT, TANH, native  # noqa: F401 (fixture)
 from test_sim_friction_fast_path import _compare, run_counted
 
 FRICTIONLESS = {"plant.master.coulomb": 0.0, "plant.slave.coulomb": 0.0, "feedforward.coulomb": 0.0}
 LINSAT = {"plant.master.friction_model": "linear_saturated", "plant.slave.friction_model": "linear_saturated"}
 
 
-@pytest.mark.parametrize("changes", [FRICTIONLESS, LINSAT, {}], ids=["frictionless", "linear_saturated", "tanh"])
+@pytest.mark.parametrize("changes", [FRICTIONLESS, LINSAT, TANH], ids=["frictionless", "linear_saturated", "tanh"])
 def test_press_polynomial_fast_paths_equal_general(native, changes):
     cfg, des = method_config(load_experiment(ROOT / "scenarios" / "case1_aluminium.toml"), 2)
     # segment durations that are not multiples of Ts: boundaries fall inside periods
@@ -31,7 +31,7 @@ def test_press_polynomial_fast_paths_equal_general(native, changes):
     gen, ng_gen, _ = run_counted(cfg, des, True)
     assert ng_gen == (total, total)
     # the master's period map is taken (tanh: only where the friction is saturated)
-    assert ng_fast[0] < (0.9 if not changes else 0.5) * total, ng_fast
+    assert ng_fast[0] < (0.9 if changes is TANH else 0.5) * total, ng_fast
     # the operator's intention and torque as logged: the same values on both paths
     assert np.array_equal(fast["th_int"], gen["th_int"])
     assert np.array_equal(fast["tau_op"], gen["tau_op"])
