@@ -21,12 +21,13 @@ Timings are best-of-N wall-clock on whatever machine runs this (other jobs inclu
 ratios are against baselines measured in the same process.  Nothing here asserts a time.
 
 Then the paper's scenario files as they are (scenarios/case1_aluminium.toml methods 1-3,
-scenarios/case2_aluminium.toml methods 4-7: Coulomb friction with its feed-forward, press
-cycles, 7 s each), the same two columns, plus the share of RK4 sub-steps (master / slave)
-that the general stage-by-stage path integrated (the rest took the friction fast path).
-Then the same files with ``plant.master.friction_model`` and ``plant.slave.friction_model``
-set to ``"linear_saturated"`` (the saturated-linear friction, every region linear: the
-precomputed maps of each region, a sub-step split at |om| = v_c), the same columns.
+scenarios/case2_aluminium.toml methods 4-7: saturated-linear Coulomb friction with its
+feed-forward, press cycles, 7 s each; case 1 without the accelerometer no case-1 controller
+reads), the same two columns, plus the share of RK4 sub-steps (master / slave) that the
+general stage-by-stage path integrated (the rest took the precomputed maps).  Then the same
+files with the tanh regularization of the same friction (``plant.*.friction_model`` and
+``feedforward.friction_model`` = ``"tanh"``), the same columns: the general path wherever
+tanh is not saturated.
 
 Usage: ``python benchmarks/sim_speed.py [--duration 20] [--repeats 5] [--numpy-duration 0.3]``
 """
@@ -212,12 +213,14 @@ def numpy_loop(cfg, des, n_samples):
 
 
 def paper_table(title, changes, repeats, share_fmt):
-    """Speed of every method of the paper's scenario files, with ``changes`` applied."""
+    """Speed of every method of the paper's scenario files, with ``changes`` applied;
+    returns {(file, method): simulate() real-time factor}."""
     from qbilateral.experiments.scenarios import load_experiment, method_config
 
     root = HERE.parent / "scenarios"
     print(f"\n{title}")
     print(f"{'file':22s} {'method':>6s} {'preset':18s} {'simulate()':>12s} {'qb_sim_run':>12s} {'general m/s':>12s}")
+    speeds = {}
     for fname, methods in PAPER:
         exp = load_experiment(root / fname)
         for m in methods:
@@ -230,6 +233,8 @@ def paper_table(title, changes, repeats, share_fmt):
             gm, gs = general_share(cfg, des)
             shares = f"{share_fmt.format(gm)} /{share_fmt.format(gs)}"
             print(f"{fname:22s} {m:6d} {cfg.controller.preset:18s} {pdur / t_sim:11.0f}x {pdur / t_core:11.0f}x {shares}")
+            speeds[(fname, m)] = pdur / t_sim
+    return speeds
 
 
 def main():
@@ -254,10 +259,10 @@ def main():
             print(f"{case:8s} {p:18s} {dur / t_sim:11.0f}x {dur / t_core:11.0f}x")
 
     # the paper's scenario files as they are (friction, feed-forward, press cycles), then
-    # with the saturated-linear friction model on both sides
-    paper_table(f"paper scenarios as they are (RK4 x 10, Coulomb friction + feed-forward), best of {R}", {}, R, "{:5.0%}")
-    linear = {"plant.master.friction_model": "linear_saturated", "plant.slave.friction_model": "linear_saturated"}
-    paper_table(f'paper scenarios, plant.*.friction_model = "linear_saturated" (else as they are), best of {R}', linear, R, "{:5.1%}")
+    # with the tanh friction regularization
+    paper = paper_table(f"paper scenarios as they are (RK4 x 10, saturated-linear Coulomb friction + feed-forward), best of {R}", {}, R, "{:5.1%}")
+    tanh = {"plant.master.friction_model": "tanh", "plant.slave.friction_model": "tanh", "feedforward.friction_model": "tanh"}
+    paper_table(f'paper scenarios with friction_model = "tanh" (plant and feed-forward; else as they are), best of {R}', tanh, R, "{:5.0%}")
 
     # numpy baseline of case-1 2ch-miso, same scenario, shorter horizon, scaled
     des = designs["2ch-miso"]
@@ -292,6 +297,12 @@ def main():
     n = len(jobs)
     print(f"\nbatch of {n} x {bdur:g} s (2ch-miso stiffness sweep): simulate_batch(workers=2) {n / t_par:.1f} runs/s, "
           f"sequential {n / t_seq:.1f} runs/s, ratio {t_seq / t_par:.2f}x")  # fmt: skip
+
+    # the goal of issue 3: >= 1000x real time for the case-1 methods on one core
+    c1_paper = min(v for (f, _), v in paper.items() if f.startswith("case1"))
+    c1_default = min(v for (c, _), v in speeds.items() if c == "case 1")
+    print(f"\ngoal >= 1000x, case-1 methods, simulate(): slowest on the paper's case-1 file {c1_paper:.0f}x, "
+          f"on the default scenario {c1_default:.0f}x")  # fmt: skip
 
 
 if __name__ == "__main__":

@@ -142,7 +142,7 @@ def test_mixed_models_run_on_the_general_path(native):
     # tanh on the master beside the saturated-linear slave: no fast path (documented), and
     # the same as the forced general path bit for bit
     cfg, des = method_config(load_experiment(ROOT / "scenarios" / "case1_aluminium.toml"), 2)
-    cfg = cfg.replace(**TANH, **{"timing.duration": 1.5, "plant.slave.friction_model": "linear_saturated"})
+    cfg = cfg.replace(**{**TANH, "timing.duration": 1.5, "plant.slave.friction_model": "linear_saturated"})
     fast, ng_fast, total = run_counted(cfg, des, False)
     gen, ng_gen, _ = run_counted(cfg, des, True)
     assert ng_fast == ng_gen == (total, total)
