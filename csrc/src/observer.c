@@ -1,6 +1,8 @@
 /* Pseudo-derivative and RFOB, Tustin-discretized; see qbilateral/observer.h. */
 #include "qbilateral/observer.h"
 
+#include <float.h>
+#include <math.h>
 #include <stddef.h>
 
 int qb_pseudo_derivative_init(qb_pseudo_derivative *pd, double cutoff, double ts)
@@ -23,6 +25,8 @@ double qb_pseudo_derivative_step(qb_pseudo_derivative *pd, double x)
         return 0.0;
     }
     pd->v = pd->a * pd->v + pd->c * (x - pd->x);
+    if (fabs(pd->v) < DBL_MIN) /* a decayed estimate: 0, not subnormal (observer.h) */
+        pd->v = 0.0;
     pd->x = x;
     return pd->v;
 }

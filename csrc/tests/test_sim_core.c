@@ -186,6 +186,22 @@ static void print_prng(void)
 
 /* ------------------------------------------------------ whole run: no allocation ---- */
 
+/* The public step/log loop (qb_sim_init, qb_sim_step, qb_sim_log) into out. */
+static int64_t run_stepwise(const qb_sim_params *p, double *work, int64_t len, double *out, int64_t n_rows)
+{
+    qb_sim s;
+    int64_t row = 0, k;
+    if (qb_sim_init(&s, p, work, len) != QB_OK)
+        return -1;
+    for (k = 1; k <= p->n_samples; ++k) {
+        if (qb_sim_step(&s) != QB_OK)
+            return -2;
+        if (k % p->log_every == 0)
+            qb_sim_log(&s, out, row++, n_rows);
+    }
+    return row;
+}
+
 static void test_run_allocates_nothing(void)
 {
     /* a 2-state controller on th_m - th_s (arbitrary, stable) */
@@ -265,6 +281,22 @@ static void test_run_allocates_nothing(void)
     }
     CHECK(memcmp(out[0], out[1], sizeof out[0]) == 0, "two runs of the same parameters differ");
     CHECK(qb_sim_run(&p, work, need - 1, out[0], 100, &rows) == QB_ESIZE, "short workspace refused");
+    /* qb_sim_run against the public step/log loop: bit for bit, with delays and loss (two
+     * controller instances), and with no delay at all */
+    for (pass = 0; pass < 2; ++pass) {
+        if (pass == 1) {
+            p.actuator.delay_samples = 0;
+            p.link.delay_samples = 0;
+            p.link.loss_probability = 0.0;
+            p.log_every = 1;
+            p.n_samples = 100;
+        }
+        memset(out, 0, sizeof out);
+        rc = qb_sim_run(&p, work, 4096, out[0], 100, &rows);
+        CHECK(rc == QB_OK && rows == 100, "run rc=%d rows=%lld (pass %d)", rc, (long long)rows, pass);
+        CHECK(run_stepwise(&p, work, 4096, out[1], 100) == 100, "stepwise run (pass %d)", pass);
+        CHECK(memcmp(out[0], out[1], sizeof out[0]) == 0, "qb_sim_run differs from step/log (pass %d)", pass);
+    }
     p.substeps = 0;
     CHECK(qb_sim_workspace_len(&p) == QB_EINVAL, "bad parameters refused");
 }

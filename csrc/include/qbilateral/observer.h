@@ -8,7 +8,13 @@
  * PSEUDO-DERIVATIVE.  Port: in x[k] (encoder angle) [rad], out v[k] [rad/s].
  *     v = g s / (s + g) x  ->  v[k] = a v[k-1] + c (x[k] - x[k-1]),
  *     a = (2 - g Ts) / (2 + g Ts),  c = 2 g / (2 + g Ts)
- * The first sample initializes x[-1] = x[0], v[-1] = 0 (start at rest).
+ * The first sample initializes x[-1] = x[0], v[-1] = 0 (start at rest).  While the encoder
+ * reading does not change, v decays geometrically (by a per sample) and would reach the
+ * subnormal range (|v| < DBL_MIN = 2.2e-308) after ~1800 samples at a = 2/3; it is set to
+ * exactly 0 there instead: arithmetic on subnormals takes a microcode assist of ~100 cycles
+ * per operation on common x86 CPUs, and the estimate feeds several per sample (feed-forward,
+ * RFOB, log) -- 15 % of a simulated sample in the paper's scenarios, where a pressed slave
+ * keeps its encoder reading for seconds.  The change is below 2.2e-308 rad/s.
  *
  * RFOB.  Ports: in tau[k] (total torque command) [N m], v[k] [rad/s], tau_ff[k] [N m];
  *        out r[k] (reaction-torque estimate) [N m].
