@@ -46,24 +46,21 @@ int qb_signal_init(qb_signal *s, const qb_signal_params *p, double dtau, int n_g
     }
 }
 
-/* Quintic smoothstep S(u) and its derivative dS/du, u in [0, 1]. */
-static void smoothstep(double u, double *S, double *dS)
+/* One smooth segment from xa to xb over T: the quintic smoothstep S(u), u = tc / T, and
+ * its time derivative. */
+static void press_ramp(double xa, double xb, double T, double tc, double *x, double *dx)
 {
-    const double u2 = u * u;
-    *S = u2 * u * (10.0 + u * (-15.0 + 6.0 * u));
-    *dS = 30.0 * u2 * (1.0 - u) * (1.0 - u);
+    const double u = tc / T, u2 = u * u;
+    const double S = u2 * u * (10.0 + u * (-15.0 + 6.0 * u));
+    const double dS = 30.0 * u2 * (1.0 - u) * (1.0 - u);
+    *x = xa + (xb - xa) * S;
+    *dx = (xb - xa) * dS / T;
 }
 
-static void press_eval(const qb_signal *s, double t, double *x, double *dx)
+void qb_signal_press_at(const qb_signal_params *p, double tc, double *x, double *dx)
 {
-    const qb_signal_params *p = s->p;
-    double tc = fmod(t, s->period), S, dS;
-    if (tc < 0.0)
-        tc += s->period;
     if (tc < p->t_approach) {
-        smoothstep(tc / p->t_approach, &S, &dS);
-        *x = p->x0 + (p->x1 - p->x0) * S;
-        *dx = (p->x1 - p->x0) * dS / p->t_approach;
+        press_ramp(p->x0, p->x1, p->t_approach, tc, x, dx);
         return;
     }
     tc -= p->t_approach;
@@ -74,13 +71,19 @@ static void press_eval(const qb_signal *s, double t, double *x, double *dx)
     }
     tc -= p->t_hold;
     if (tc < p->t_release) {
-        smoothstep(tc / p->t_release, &S, &dS);
-        *x = p->x1 + (p->x0 - p->x1) * S;
-        *dx = (p->x0 - p->x1) * dS / p->t_release;
+        press_ramp(p->x1, p->x0, p->t_release, tc, x, dx);
         return;
     }
     *x = p->x0;
     *dx = 0.0;
+}
+
+static void press_eval(const qb_signal *s, double t, double *x, double *dx)
+{
+    double tc = fmod(t, s->period);
+    if (tc < 0.0)
+        tc += s->period;
+    qb_signal_press_at(s->p, tc, x, dx);
 }
 
 static void series_eval(qb_signal *s, double t, double *x, double *dx)

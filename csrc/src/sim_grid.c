@@ -2,7 +2,7 @@
  * for every integrator, and the master's operator part of the fast paths' period map. */
 #include "sim_internal.h"
 
-/* qb_signal_fill for PRESS, bit-identical to it (press_eval, signal.c, with the same
+/* qb_signal_fill for PRESS, bit-identical to it (qb_signal_press_at, signal.c, the same
  * expressions): a grid wholly inside the hold or the rest segment is filled with that
  * constant (the grid times, fmod and the segment tests are monotone, so the grid's ends
  * decide for all its points), and otherwise fmod(t_j, P) is t_j itself for t_j in [0, P)
@@ -28,39 +28,6 @@ static double press_phase(double t, double P)
     return tc < 0.0 ? tc + P : tc;
 }
 
-/* th_int and th_int' at the cycle phase tc (press_eval's expressions). */
-static void press_fill_point(const qb_signal_params *p, double tc, double *x, double *dx)
-{
-    double u, u2, S, dS;
-    if (tc < p->t_approach) {
-        u = tc / p->t_approach;
-        u2 = u * u;
-        S = u2 * u * (10.0 + u * (-15.0 + 6.0 * u));
-        dS = 30.0 * u2 * (1.0 - u) * (1.0 - u);
-        *x = p->x0 + (p->x1 - p->x0) * S;
-        *dx = (p->x1 - p->x0) * dS / p->t_approach;
-        return;
-    }
-    tc -= p->t_approach;
-    if (tc < p->t_hold) {
-        *x = p->x1;
-        *dx = 0.0;
-        return;
-    }
-    tc -= p->t_hold;
-    if (tc < p->t_release) {
-        u = tc / p->t_release;
-        u2 = u * u;
-        S = u2 * u * (10.0 + u * (-15.0 + 6.0 * u));
-        dS = 30.0 * u2 * (1.0 - u) * (1.0 - u);
-        *x = p->x1 + (p->x0 - p->x1) * S;
-        *dx = (p->x0 - p->x1) * dS / p->t_release;
-        return;
-    }
-    *x = p->x0;
-    *dx = 0.0;
-}
-
 static void press_fill(const qb_signal *g, double t0, double *x, double *dx)
 {
     const qb_signal_params *p = g->p;
@@ -77,7 +44,7 @@ static void press_fill(const qb_signal *g, double t0, double *x, double *dx)
         return;
     }
     for (j = 0; j < g->n_grid; ++j)
-        press_fill_point(p, press_phase(t0 + j * g->dtau, P), &x[j], &dx[j]);
+        qb_signal_press_at(p, press_phase(t0 + j * g->dtau, P), &x[j], &dx[j]);
 }
 
 static void signal_fill(qb_signal *g, double t, double *x, double *dx)
@@ -142,7 +109,7 @@ static int press_poly(const qb_sim *s, double t0, double kx, double e[QB_SIM_POL
         e[0] = kx * *x0;
         return 2;
     }
-    press_fill_point(p, a, x0, dx0);
+    qb_signal_press_at(p, a, x0, dx0);
     K = s->press_k[sa == 0 ? 0 : 1];
     u0 = sa == 0 ? a / p->t_approach : ((a - p->t_approach) - p->t_hold) / p->t_release;
     an[0] = u0 * u0 * u0 * (10.0 + u0 * (-15.0 + 6.0 * u0));

@@ -46,3 +46,45 @@ def cc():
 #: The smooth (tanh) friction regularization on both sides and in the feed-forward, for
 #: tests of the tanh paths on the paper's scenario files (which use "linear_saturated").
 TANH = {"plant.master.friction_model": "tanh", "plant.slave.friction_model": "tanh", "feedforward.friction_model": "tanh"}
+
+
+#: A driver of the PRNG alone: `prng_normals SEED STREAM N` writes N qb_rng_normal values
+#: as raw native doubles to stdout.
+PRNG_DRIVER = r"""
+#include <stdio.h>
+#include <stdlib.h>
+#include "qbilateral/prng.h"
+int main(int argc, char **argv)
+{
+    qb_rng r;
+    long i, n;
+    double buf[4096];
+    if (argc != 4)
+        return 2;
+    qb_rng_seed(&r, strtoull(argv[1], NULL, 10), (unsigned)strtoul(argv[2], NULL, 10));
+    n = strtol(argv[3], NULL, 10);
+    for (i = 0; i < n; ++i) {
+        buf[i % 4096] = qb_rng_normal(&r);
+        if (i % 4096 == 4095 || i == n - 1)
+            fwrite(buf, sizeof(double), (size_t)(i % 4096 + 1), stdout);
+    }
+    return 0;
+}
+"""
+
+
+def build_prng_driver(cc, directory: Path) -> Path:
+    """Compile PRNG_DRIVER with csrc/src/prng.c into ``directory``."""
+    (directory / "prng_normals.c").write_text(PRNG_DRIVER)
+    return build_c(cc, [directory / "prng_normals.c", CSRC / "src" / "prng.c"], directory / "prng_normals")
+
+
+def c_normals(exe, seed, stream, n):
+    """n normals of (seed, stream) from the driver, as a float64 numpy array."""
+    import numpy as np
+
+    res = subprocess.run([str(exe), str(seed), str(stream), str(n)], capture_output=True, timeout=120)
+    assert res.returncode == 0, res.stderr
+    z = np.frombuffer(res.stdout, dtype=np.float64)
+    assert z.size == n
+    return z

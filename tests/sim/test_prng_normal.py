@@ -17,47 +17,17 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from sim_support import CSRC, ROOT, build_c, cc, native  # noqa: F401 (fixtures)
+from sim_support import CSRC, ROOT, build_prng_driver, c_normals, cc, native  # noqa: F401 (fixtures)
 
 N = 1_000_000
 
-#: `prng_normals SEED STREAM N` writes N qb_rng_normal values as raw doubles to stdout.
-DRIVER = r"""
-#include <stdio.h>
-#include <stdlib.h>
-#include "qbilateral/prng.h"
-int main(int argc, char **argv)
-{
-    qb_rng r;
-    long i, n;
-    double buf[4096];
-    if (argc != 4)
-        return 2;
-    qb_rng_seed(&r, strtoull(argv[1], NULL, 10), (unsigned)strtoul(argv[2], NULL, 10));
-    n = strtol(argv[3], NULL, 10);
-    for (i = 0; i < n; ++i) {
-        buf[i % 4096] = qb_rng_normal(&r);
-        if (i % 4096 == 4095 || i == n - 1)
-            fwrite(buf, sizeof(double), (size_t)(i % 4096 + 1), stdout);
-    }
-    return 0;
-}
-"""
-
-
 @pytest.fixture(scope="module")
 def driver(cc, tmp_path_factory):
-    d = tmp_path_factory.mktemp("prng_normal")
-    (d / "prng_normals.c").write_text(DRIVER)
-    return build_c(cc, [d / "prng_normals.c", CSRC / "src" / "prng.c"], d / "prng_normals")
+    return build_prng_driver(cc, tmp_path_factory.mktemp("prng_normal"))
 
 
 def normals(exe, seed, stream, n=N):
-    res = subprocess.run([str(exe), str(seed), str(stream), str(n)], capture_output=True, timeout=120)
-    assert res.returncode == 0, res.stderr
-    z = np.frombuffer(res.stdout, dtype=np.float64)
-    assert z.size == n
-    return z
+    return c_normals(exe, seed, stream, n)
 
 
 @pytest.fixture(scope="module")

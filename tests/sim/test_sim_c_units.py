@@ -8,7 +8,7 @@ import subprocess
 
 import pytest
 
-from sim_support import CSRC, build_c, cc  # noqa: F401 (fixture)
+from sim_support import CSRC, build_c, build_prng_driver, c_normals, cc  # noqa: F401 (fixture)
 
 #: The sources of the simulator (ss.c is the controller block it reuses).
 SIM_SOURCES = ["prng.c", "actuator.c", "sensors.c", "observer.c", "signal.c", "channel.c", "sim.c", "sim_rk4.c", "sim_linear.c", "sim_pwl.c", "sim_grid.c", "ss_filter.c", "ss.c"]
@@ -81,47 +81,13 @@ class _Xoshiro:
         self.s = acc
 
 
-#: A driver of the PRNG alone: `prng_normals SEED STREAM N` writes N qb_rng_normal values
-#: as raw native doubles to stdout.
-PRNG_DRIVER = r"""
-#include <stdio.h>
-#include <stdlib.h>
-#include "qbilateral/prng.h"
-int main(int argc, char **argv)
-{
-    qb_rng r;
-    long i, n;
-    double buf[4096];
-    if (argc != 4)
-        return 2;
-    qb_rng_seed(&r, strtoull(argv[1], NULL, 10), (unsigned)strtoul(argv[2], NULL, 10));
-    n = strtol(argv[3], NULL, 10);
-    for (i = 0; i < n; ++i) {
-        buf[i % 4096] = qb_rng_normal(&r);
-        if (i % 4096 == 4095 || i == n - 1)
-            fwrite(buf, sizeof(double), (size_t)(i % 4096 + 1), stdout);
-    }
-    return 0;
-}
-"""
-
-
 @pytest.fixture(scope="module")
 def prng_driver(cc, tmp_path_factory):
-    d = tmp_path_factory.mktemp("prng")
-    (d / "prng_normals.c").write_text(PRNG_DRIVER)
-    return build_c(cc, [d / "prng_normals.c", CSRC / "src" / "prng.c"], d / "prng_normals")
+    return build_prng_driver(cc, tmp_path_factory.mktemp("prng"))
 
 
 def _c_normals(exe, seed, stream, n):
-    import array
-
-    res = subprocess.run([str(exe), str(seed), str(stream), str(n)], capture_output=True, timeout=120)
-    assert res.returncode == 0, res.stderr
-    a = array.array("d")
-    a.frombytes(res.stdout)
-    assert len(a) == n
-    return a.tolist()
+    return c_normals(exe, seed, stream, n).tolist()
 
 
 def _ziggurat_tables():

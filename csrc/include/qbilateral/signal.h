@@ -59,6 +59,10 @@ typedef struct {
 int qb_signal_init(qb_signal *s, const qb_signal_params *p, double dtau, int n_grid, double *state);
 /** x(t) and x'(t) at any t (direct evaluation). */
 void qb_signal_eval(qb_signal *s, double t, double *x, double *dx);
+
+/** PRESS: x(t) and x'(t) at the cycle phase tc in [0, period) (what qb_signal_eval takes
+ *  after reducing t modulo the period). */
+void qb_signal_press_at(const qb_signal_params *p, double tc, double *x, double *dx);
 /** x, x' at t0 + j dtau for j < n_grid. */
 void qb_signal_fill(qb_signal *s, double t0, double *x, double *dx);
 /** SINES only, the two halves of qb_signal_fill: the phasors s0_i = A_i sin(w_i t0 + phi_i),
