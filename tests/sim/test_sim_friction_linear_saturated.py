@@ -23,11 +23,11 @@ from test_sim_friction_fast_path import _compare, run_counted
 LINSAT = {"plant.master.friction_model": "linear_saturated", "plant.slave.friction_model": "linear_saturated"}
 
 
-@pytest.mark.parametrize("method", [1, 2])
-def test_paper_case1_linear_saturated_fast_equals_general(native, method):
-    # scenarios/case1_aluminium.toml (Coulomb friction, feed-forward, the aluminium no-pull
-    # Kelvin-Voigt wall, two press cycles over 7 s) with the saturated-linear friction
-    cfg, des = method_config(load_experiment(ROOT / "scenarios" / "case1_aluminium.toml"), method)
+@pytest.mark.parametrize("fname, method", [("case1_aluminium", 1), ("case1_aluminium", 2), ("case1_sponge", 2), ("case2_sponge", 6)])
+def test_paper_case1_linear_saturated_fast_equals_general(native, fname, method):
+    # the paper's files (Coulomb friction, feed-forward, a no-pull Kelvin-Voigt wall, hard or
+    # soft, two press cycles over 7 s) with the saturated-linear friction
+    cfg, des = method_config(load_experiment(ROOT / "scenarios" / f"{fname}.toml"), method)
     cfg = cfg.replace(**LINSAT)
     assert cfg.plant.master.coulomb > 0 and cfg.plant.slave.coulomb > 0
     fast, ng_fast, total = run_counted(cfg, des, False)
