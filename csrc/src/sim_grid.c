@@ -101,11 +101,11 @@ static int press_poly(const qb_sim *s, double t0, double kx, double e[QB_SIM_POL
     int n;
     if (!(b >= a) || press_segment(p, b) != sa)
         return 0;
-    for (n = 0; n < QB_SIM_POLY_LEN; ++n)
-        e[n] = 0.0;
     if (sa == 1 || sa == 3) {
         *x0 = sa == 1 ? p->x1 : p->x0;
         *dx0 = 0.0;
+        for (n = 1; n < QB_SIM_POLY_LEN; ++n)
+            e[n] = 0.0;
         e[0] = kx * *x0;
         return 2;
     }
@@ -168,18 +168,19 @@ void qbsim_operator_signals(qb_sim *s, double t)
     const int ng = s->n_grid;
     const double kh = p->op.stiffness, kdh = p->op.damping * p->op.damping_intended;
     double x[3] = {0.0, 0.0, 0.0};
-    int g, o, i, j;
+    int g, o, i, j, poly;
     s->t_period = t;
     s->grid_ok = 0;
     if (!s->fast) {
         qbsim_operator_grid(s);
         return;
     }
-    s->op_const = 0;
-    if (p->op.motion.type == QB_SIGNAL_PRESS && p->op.torque.type == QB_SIGNAL_ZERO &&
-        (s->op_const = press_poly(s, t, kh, s->op_e, &s->thi[0], &s->thid[0])) != 0) {
+    poly = p->op.motion.type == QB_SIGNAL_PRESS && p->op.torque.type == QB_SIGNAL_ZERO
+               ? press_poly(s, t, kh, s->op_e, &s->thi[0], &s->thid[0])
+               : 0;
+    s->op_const = poly == 2;
+    if (poly) {
         const double *e = s->op_e;
-        s->op_const = s->op_const == 2;
         if (s->op_const) { /* e_1 .. e_5 = 0 */
             for (o = 0; o < 3; ++o)
                 L->x[o] = L->mom[o][0] * e[0];

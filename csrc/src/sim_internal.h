@@ -167,15 +167,36 @@ static inline void lin_force_consts(const qb_sim_linstep *L, double u, double F[
         F[o] = L->f_a[o] * u + L->f_c[o];
 }
 
-/* One sub-step by the map L from (th, om, af): constants A, drive-table row t (6 per
- * sub-step), lag - u = b, filter decay W0. */
+/* One sub-step by the map L from (th, om): constants A, drive-table row t (6 per sub-step),
+ * lag - u = b; th, om at its end. */
+static inline void lin_state(const qb_sim_linstep *L, const double A[3], const double *t, double b,
+                             double th, double om, double *th1, double *om1)
+{
+    *th1 = (L->p_th[0] * th + L->p_th[1] * om) + (A[0] + t[0] * b);
+    *om1 = (L->p_om[0] * th + L->p_om[1] * om) + (A[1] + t[1] * b);
+}
+
+/* The same sub-step's accelerometer-filter update from (th, om, af) at its start. */
+static inline double lin_af(const qb_sim_linstep *L, const double A[3], const double *t, double b,
+                            double W0, double th, double om, double af)
+{
+    return W0 * af + ((L->p_af[0] * th + L->p_af[1] * om) + (A[2] + t[2] * b));
+}
+
+/* Both: the whole sub-step. */
 static inline void lin_step(const qb_sim_linstep *L, const double A[3], const double *t, double b,
                             double W0, double th, double om, double af, double *th1, double *om1,
                             double *af1)
 {
-    *th1 = (L->p_th[0] * th + L->p_th[1] * om) + (A[0] + t[0] * b);
-    *om1 = (L->p_om[0] * th + L->p_om[1] * om) + (A[1] + t[1] * b);
-    *af1 = W0 * af + ((L->p_af[0] * th + L->p_af[1] * om) + (A[2] + t[2] * b));
+    lin_state(L, A, t, b, th, om, th1, om1);
+    *af1 = lin_af(L, A, t, b, W0, th, om, af);
+}
+
+/* One sub-step row of the master's sub-step map Q[o] (sim_pwl.c: p_th, p_om, q_0, q_h, q_1)
+ * from (th, om) and the grid inputs w0, wh, w1 at its start, middle and end. */
+static inline double msub_row(const double q[5], double th, double om, double w0, double wh, double w1)
+{
+    return (q[0] * th + q[1] * om) + ((q[2] * w0 + q[3] * wh) + q[4] * w1);
 }
 
 /* 1 when the wall force is negative at a stage of the contact map's sub-step (no-pull wall):

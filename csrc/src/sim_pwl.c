@@ -64,6 +64,9 @@ static int master_period_ok(qb_sim *s, int *sigma)
  * negative); returns the first sub-step it did not take.  pull and with_af (the
  * accelerometer filter is advanced) are constants at every call, so the compiler makes
  * one tight loop of each combination. */
+/* nextafter(1.0, 0.0): the largest double below 1 */
+#define BELOW_ONE 0x1.fffffffffffffp-1
+
 typedef struct {
     const qb_sim_linstep *L;
     double A[3], F[3];
@@ -100,9 +103,9 @@ static inline int slave_run(const slave_run_args *a, int i, int n, double *pth, 
     double th = *pth, om = *pom, af = *paf;
     for (; i < n; ++i) {
         const double *t = L->b + 6 * i;
-        const double th1 = (L->p_th[0] * th + L->p_th[1] * om) + (a->A[0] + t[0] * bs);
-        const double om1 = (L->p_om[0] * th + L->p_om[1] * om) + (a->A[1] + t[1] * bs);
-        const double x = om1 * a->ivc;
+        double th1, om1, x;
+        lin_state(L, a->A, t, bs, th, om, &th1, &om1);
+        x = om1 * a->ivc;
         if ((th1 > wall) != a->c || !(x >= a->xlo && x <= a->xhi))
             break;
         if (pull) {
@@ -112,7 +115,7 @@ static inline int slave_run(const slave_run_args *a, int i, int n, double *pth, 
                 break;
         }
         if (with_af)
-            af = a->W0 * af + ((L->p_af[0] * th + L->p_af[1] * om) + (a->A[2] + t[2] * bs));
+            af = lin_af(L, a->A, t, bs, a->W0, th, om, af);
         th = th1;
         om = om1;
     }
@@ -143,9 +146,9 @@ void qbsim_pwl_master_band_init(qb_sim *s)
                 const int j = 2 * i + m;
                 w[m] = k == 2 ? 1.0 : (k == 3 ? s->decay[j] : (k >= 4 ? pow((double)j / (double)(ng - 1), (double)(k - 4)) : 0.0));
             }
-            t1 = (Q[0][0] * th + Q[0][1] * om) + ((Q[0][2] * w[0] + Q[0][3] * w[1]) + Q[0][4] * w[2]);
-            o1 = (Q[1][0] * th + Q[1][1] * om) + ((Q[1][2] * w[0] + Q[1][3] * w[1]) + Q[1][4] * w[2]);
-            af = W0 * af + ((Q[2][0] * th + Q[2][1] * om) + ((Q[2][2] * w[0] + Q[2][3] * w[1]) + Q[2][4] * w[2]));
+            t1 = msub_row(Q[0], th, om, w[0], w[1], w[2]);
+            o1 = msub_row(Q[1], th, om, w[0], w[1], w[2]);
+            af = W0 * af + msub_row(Q[2], th, om, w[0], w[1], w[2]);
             th = t1;
             om = o1;
             s->mband_om[i * QB_SIM_BAND_PARAMS + k] = om;
@@ -162,7 +165,7 @@ void qbsim_pwl_master_band_init(qb_sim *s)
  * end leaves the band. */
 static int master_band_period(qb_sim *s, double u, double b, int with_af)
 {
-    double q[QB_SIM_BAND_PARAMS];
+    double q[QB_SIM_BAND_PARAMS], z[3];
     const double ivc = s->inv_vc[M];
     /* a constant input (hold, rest): e_1..e_5 = 0, their columns need no products */
     const int np = s->op_const ? 5 : QB_SIM_BAND_PARAMS;
@@ -182,17 +185,15 @@ static int master_band_period(qb_sim *s, double u, double b, int with_af)
         if (!(x > -1.0 && x < 1.0))
             return 0;
     }
-    for (o = 0; o < (with_af ? 3 : 2); ++o) {
-        double z = o == 2 ? s->mband_end[2][QB_SIM_BAND_PARAMS] * s->af[M] : 0.0;
+    for (o = 0; o < (with_af ? 3 : 2); ++o) { /* th, om (and a_f) at the period's end */
+        z[o] = o == 2 ? s->mband_end[2][QB_SIM_BAND_PARAMS] * s->af[M] : 0.0;
         for (k = 0; k < np; ++k)
-            z += s->mband_end[o][k] * q[k];
-        if (o == 0)
-            s->th[M] = z;
-        else if (o == 1)
-            s->om[M] = z;
-        else
-            s->af[M] = z;
+            z[o] += s->mband_end[o][k] * q[k];
     }
+    s->th[M] = z[0];
+    s->om[M] = z[1];
+    if (with_af)
+        s->af[M] = z[2];
     return 1;
 }
 
@@ -243,12 +244,12 @@ void qbsim_integrate_rk4_pwl(qb_sim *s)
         for (; i < n; ++i) {
             const double *w = s->wgrid + 2 * i;
             const double w0 = w[0] - wc, wh = w[1] - wc, w1 = w[2] - wc;
-            const double t1 = (Q[0][0] * thm + Q[0][1] * omm) + ((Q[0][2] * w0 + Q[0][3] * wh) + Q[0][4] * w1);
-            const double o1 = (Q[1][0] * thm + Q[1][1] * omm) + ((Q[1][2] * w0 + Q[1][3] * wh) + Q[1][4] * w1);
+            const double t1 = msub_row(Q[0], thm, omm, w0, wh, w1);
+            const double o1 = msub_row(Q[1], thm, omm, w0, wh, w1);
             if (fric_region(s, M, o1) != fm)
                 break;
             if (with_af)
-                afm = W0 * afm + ((Q[2][0] * thm + Q[2][1] * omm) + ((Q[2][2] * w0 + Q[2][3] * wh) + Q[2][4] * w1));
+                afm = W0 * afm + msub_row(Q[2], thm, omm, w0, wh, w1);
             thm = t1;
             omm = o1;
         }
@@ -277,9 +278,10 @@ void qbsim_integrate_rk4_pwl(qb_sim *s)
         a.de = de;
         a.ivc = s->inv_vc[S];
         a.c = c;
-        /* the region test of fric_region as one closed interval of x = om / v_c */
-        a.xlo = !s->fric_lin[S] ? -HUGE_VAL : (rs == 2 ? 1.0 : (rs == 1 ? nextafter(-1.0, 0.0) : -HUGE_VAL));
-        a.xhi = !s->fric_lin[S] ? HUGE_VAL : (rs == 0 ? -1.0 : (rs == 1 ? nextafter(1.0, 0.0) : HUGE_VAL));
+        /* the region test of fric_region as one closed interval of x = om / v_c (the band is
+         * open: its ends are the doubles next to -1 and 1 towards 0) */
+        a.xlo = !s->fric_lin[S] ? -HUGE_VAL : (rs == 2 ? 1.0 : (rs == 1 ? -BELOW_ONE : -HUGE_VAL));
+        a.xhi = !s->fric_lin[S] ? HUGE_VAL : (rs == 0 ? -1.0 : (rs == 1 ? BELOW_ONE : HUGE_VAL));
         if (pull)
             i = with_af ? slave_run(&a, i, n, &th, &om, &af, 1, 1) : slave_run(&a, i, n, &th, &om, &af, 1, 0);
         else
