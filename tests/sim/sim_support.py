@@ -46,6 +46,8 @@ def cc():
 #: The smooth (tanh) friction regularization on both sides and in the feed-forward, for
 #: tests of the tanh paths on the paper's scenario files (which use "linear_saturated").
 TANH = {"plant.master.friction_model": "tanh", "plant.slave.friction_model": "tanh", "feedforward.friction_model": "tanh"}
+#: The saturated-linear friction model on both plants (the feed-forward left as configured).
+LINSAT = {"plant.master.friction_model": "linear_saturated", "plant.slave.friction_model": "linear_saturated"}
 
 
 #: A driver of the PRNG alone: `prng_normals SEED STREAM N` writes N qb_rng_normal values

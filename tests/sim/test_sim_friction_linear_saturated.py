@@ -17,10 +17,9 @@ from qbilateral._errors import ParameterError
 from qbilateral.experiments.scenarios import load_experiment, method_config
 from qbilateral.sim import ScenarioConfig, simulate
 
-from sim_support import ROOT, TANH, native  # noqa: F401 (fixture)
+from sim_support import LINSAT, ROOT, TANH, native  # noqa: F401 (fixture)
 from test_sim_friction_fast_path import _compare, run_counted
 
-LINSAT = {"plant.master.friction_model": "linear_saturated", "plant.slave.friction_model": "linear_saturated"}
 
 
 @pytest.mark.parametrize("fname, method", [("case1_aluminium", 1), ("case1_aluminium", 2), ("case1_sponge", 2), ("case2_sponge", 6)])

@@ -13,11 +13,10 @@ import pytest
 
 from qbilateral.experiments.scenarios import load_experiment, method_config
 
-from sim_support import ROOT, TANH, native  # noqa: F401 (fixture)
+from sim_support import LINSAT, ROOT, TANH, native  # noqa: F401 (fixture)
 from test_sim_friction_fast_path import _compare, run_counted
 
 FRICTIONLESS = {"plant.master.coulomb": 0.0, "plant.slave.coulomb": 0.0, "feedforward.coulomb": 0.0}
-LINSAT = {"plant.master.friction_model": "linear_saturated", "plant.slave.friction_model": "linear_saturated"}
 
 
 @pytest.mark.parametrize("changes", [FRICTIONLESS, LINSAT, TANH], ids=["frictionless", "linear_saturated", "tanh"])
