@@ -180,18 +180,9 @@ def make_executor(ctx: dict, workers: int | None = None, scheduler: str | None =
     from .._errors import check_int_range
 
     check_executor_options(workers, scheduler, dask_local)
-    if scheduler is not None and dask_local is not None:
-        raise ParameterError("scheduler", scheduler, "not together with --dask-local (one executor)")
     if scheduler is not None:
-        if not isinstance(scheduler, str) or not scheduler.startswith(("tcp://", "tls://", "inproc://", "ucx://")):
-            raise ParameterError("scheduler", scheduler, "a scheduler address tcp://HOST:PORT")
-        if workers is not None:
-            raise ParameterError("workers", workers, "not together with --scheduler (the cluster has its own workers)")
         return DaskExecutor(ctx, scheduler=scheduler)
     if dask_local is not None:
-        n = check_int_range("dask-local", dask_local, 1, 1024)
-        if workers is not None:
-            raise ParameterError("workers", workers, "not together with --dask-local (give the worker count there)")
-        return DaskExecutor(ctx, local_workers=n)
+        return DaskExecutor(ctx, local_workers=check_int_range("dask-local", dask_local, 1, 1024))
     n = default_workers() if workers is None else check_int_range("workers", workers, 1, 1024)
     return SequentialExecutor(ctx) if n == 1 else LocalExecutor(ctx, n)
