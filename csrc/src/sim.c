@@ -444,6 +444,10 @@ void qb_sim_stats(const qb_sim *s, int64_t *stats)
     }
 }
 
+/* A compile-time check (C99 has no static_assert): the public bound QB_SIM_STATE_MAX_BYTES
+ * holds the state, so a caller's qb_sim_storage is always large enough. */
+typedef char qbsim_state_fits_storage[sizeof(struct qb_sim) <= QB_SIM_STATE_MAX_BYTES ? 1 : -1];
+
 int64_t qb_sim_state_size(void) { return (int64_t)sizeof(qb_sim); }
 
 int64_t qb_sim_samples_done(const qb_sim *s) { return s->k; }

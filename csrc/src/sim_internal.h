@@ -28,6 +28,113 @@
 
 enum { M = 0, S = 1 };
 
+/* ------------------------------------------------------------ the state (qb_sim) ---- */
+
+/* Internal to sim_linear.c (the RK4 fast path, docs/sim.md "Integrators"): when both sides are
+ * linear between events, one RK4 sub-step is an affine map of the state and the stage
+ * inputs, and the master's whole period is one (it has no events). */
+
+/** One slave sub-step in one contact mode: (th, om, a_f) at its end =
+ *  p . (th, om) (+ W0 a_f) + a u[k] + b_i (lag - u[k]) + c, with u[k], lag the drive's held
+ *  command and lag state; f_*: the wall force at RK4 stages 2..4 (no-pull check). */
+typedef struct {
+    double p_th[2], p_om[2], p_af[2];
+    double a_th, a_om, a_af, c_th, c_om, c_af;
+    double f_y[3][2], f_a[3], f_c[3];
+    /* bound of the stage forces' distance from the start force (sim_pwl.c, no-pull test):
+     * max_k |f_y[k][0] - Ke|, max_k |f_y[k][1] - De|, max_i |f_b[k]| per stage k */
+    double pull_a, pull_b, pull_t[3];
+    const double *b; /* workspace, 6 per sub-step i: b_th, b_om, b_af, f_b[3] */
+} qb_sim_linstep;
+
+/** Coefficients of a polynomial operator input over one period, e(v) = sum_n e_n v^n,
+ *  v = (t - t_k) / Ts in [0, 1] (the press cycle's quintic segments, sim_grid.c). */
+#define QB_SIM_POLY_LEN 6
+/** The master's band-period parameters: th, om, u[k], lag - u[k], e_0 .. e_5. */
+#define QB_SIM_BAND_PARAMS (4 + QB_SIM_POLY_LEN)
+
+/** The master over one period: (th, om, a_f) at its end = P (th, om, a_f) + ga u[k] +
+ *  gb (lag - u[k]) + gc + x, where x = sum_j G_j e_j is the operator's part (e_j = Kh th_int
+ *  + Dh c th_int' + tau_h on the grid), from the signals' phasors (SINES: fold_*) or from
+ *  the filled grid (other types). */
+typedef struct {
+    double P[3][3], ga[3], gb[3], gc[3], x[3];
+    double *G; /* workspace, 3 x n_grid */
+    double mom[3][QB_SIM_POLY_LEN]; /* sum_j G_j v_j^n, v_j = j / (n_grid - 1): polynomial e */
+    double fold_s[2][3][QB_SIGNAL_MAX_SINES], fold_c[2][3][QB_SIGNAL_MAX_SINES]; /* motion, torque */
+} qb_sim_linperiod;
+
+/** The whole simulation state, struct qb_sim of sim.h (opaque there; caller-owned, large
+ *  tables live in the workspace). */
+struct qb_sim {
+    const qb_sim_params *p;
+    int n_sub, n_grid, n_ctrl;
+    double h;
+    int64_t k;
+    double th[2], om[2], af[2];  /* rotor and accelerometer-filter states */
+    /* per-side constants of the right-hand side */
+    double inv_J[2], J_eff[2], B[2], tau_c[2], inv_vc[2];
+    double acc_k, acc_w, grav, phi0, sie_acc_gain, wall;
+    double acc_weights[4];       /* exact filter step over h (sim_rk4.c) */
+    qb_actuator act[2];
+    qb_accel acc[2];
+    qb_ss ctrl[2];
+    qb_channel chan[2];          /* [0] master -> slave, [1] slave -> master */
+    qb_pseudo_derivative pd[2];
+    qb_rfob rfob[2];
+    qb_signal motion, torque;
+    qb_rng rng[QB_RNG_N_STREAMS];
+    double *decay, *thi, *thid, *tauh, *tauh_d; /* per-grid-point tables (n_grid each) */
+    double *y, *v;                      /* controller input/output scratch */
+    /* the signals of the current sample */
+    double enc[2], acc_meas[2], v_est[2], tau_fb[2], tau_ff[2], tau_cmd[2], rfob_est[2];
+    /* internal to sim_linear.c: the RK4 fast path (both sides linear between events) */
+    int fast;
+    qb_sim_linperiod lin_m;
+    qb_sim_linstep lin_free, lin_contact; /* slave off / on the wall */
+    double *lin_tab;                      /* workspace of the b tables (4 x 6 n_sub) */
+    /* internal to sim_linear.c: the RK4 fast path with Coulomb friction where it is saturated
+     * (fast == 2; docs/sim.md "Integrators") */
+    double fric_thr[2];  /* |om| above which tanh(om / v_c) is exactly +-1, with margin */
+    double fric_iden[3]; /* 1 / (J - L_th dt^2 - L_om dt): master period, slave free, contact */
+    double op_var;       /* max_j |e_j - e_0| of the operator input on this period's grid */
+    int64_t n_general[2]; /* RK4 sub-steps integrated stage by stage, per side (counter) */
+    /* the saturated-linear friction model (rotor.h; fast == 3, sim_pwl.c; docs/sim.md):
+     * fric_lin[i] = side i has it with tau_c > 0; its maps in the band |om| < v_c (damping
+     * B + tau_c / v_c) beside the maps above, and the master's sub-step maps
+     * ([0] outside the band, friction as an input; [1] in the band), rows th, om, a_f
+     * increment: p_th, p_om, q_0, q_h, q_1 (q over J) */
+    int fric_lin[2];
+    qb_sim_linstep lin_free_band, lin_contact_band;
+    double lin_msub[2][3][5];
+    double *wgrid; /* workspace (n_grid): the master's state-free input on the grid */
+    /* the master's period in the band with a polynomial operator input (sim_pwl.c): om at
+     * the end of sub-step i = mband_om[i][.] . q and the state at the period's end =
+     * mband_end[.] . q (+ mband_end[2][10] a_f for a_f), q = (th, om, u[k], lag - u[k],
+     * e_0 .. e_5) at the period's start */
+    double *mband_om; /* workspace (QB_SIM_BAND_PARAMS x n_sub) */
+    double mband_end[3][QB_SIM_BAND_PARAMS + 1];
+    /* the operator's signals of the current period (sim_grid.c): grid_ok = 0 when only grid
+     * point 0 of thi/thid/tauh is filled (the fast paths then have the polynomial op_e of
+     * the operator input and fill the grid on demand, qbsim_operator_grid) */
+    int grid_ok, poly_ok;            /* poly_ok: op_e holds this period's input */
+    int op_const;                    /* 1: and it is a constant (e_1 .. e_5 = 0) */
+    double t_period;                 /* t_k of the current period [s] */
+    double op_e[QB_SIM_POLY_LEN];    /* e(v) = Kh th_int + Dh c th_int' + tau_h [N m] */
+    double press_k[2][2][QB_SIM_POLY_LEN]; /* approach, release: K1, K2 (sim_grid.c) */
+    /* QB_INTEGRATOR_ADAPTIVE (sim_ode.c): the plant blocks, their states [x, a_f], the held
+     * modes (contact, no-pull clamp, friction region), the step-size proposal, and the
+     * counters n_ode[side] = {steps tried, steps rejected, events located}.  On this path
+     * th[i] = th_enc, om[i] = om_contact and af[i] mirror the block after each period. */
+    int adaptive;
+    qb_plant_params plant_par[2];
+    qb_plant plant[2];
+    double ode_x[2][QB_PLANT_MAX_STATES + 1];
+    double ode_h[2];
+    int ode_mode[2][3];
+    int64_t n_ode[2][3];
+};
+
 /* ---------------------------------------------------------------- right-hand sides ---- */
 
 typedef struct {

@@ -81,14 +81,15 @@ static void params(qb_sim_params *p, int integrator, int64_t log_every)
  * caller's consumption of a chunk).  Returns the rows, or -1 on an error. */
 static int64_t run_in_chunks(const qb_sim_params *p, int64_t size, int64_t n_rows, int64_t *stats, long *allocs)
 {
-    qb_sim s;
+    qb_sim_storage st; /* the state is opaque (sim.h): caller-owned storage */
+    qb_sim *const s = (qb_sim *)&st;
     int64_t total = 0, got = 0;
     int sig, calls = 0;
     n_alloc = 0;
-    if (qb_sim_init(&s, p, work, WORK_LEN) != QB_OK)
+    if (qb_sim_init(s, p, work, WORK_LEN) != QB_OK)
         return -1;
-    while (qb_sim_samples_done(&s) < p->n_samples) {
-        if (qb_sim_run_chunk(&s, chunk, size, &got) != QB_OK || got > size || total + got > n_rows)
+    while (qb_sim_samples_done(s) < p->n_samples) {
+        if (qb_sim_run_chunk(s, chunk, size, &got) != QB_OK || got > size || total + got > n_rows)
             return -1;
         for (sig = 0; sig < QB_LOG_N_SIGNALS; ++sig)
             memcpy(chunked + sig * n_rows + total, chunk + sig * size, (size_t)got * sizeof(double));
@@ -97,7 +98,7 @@ static int64_t run_in_chunks(const qb_sim_params *p, int64_t size, int64_t n_row
             return -1;
     }
     *allocs = n_alloc;
-    qb_sim_stats(&s, stats);
+    qb_sim_stats(s, stats);
     return total;
 }
 
@@ -131,20 +132,21 @@ static void test_chunks_equal_one_run(int integrator, int64_t log_every, const c
 static void test_bad_calls(void)
 {
     qb_sim_params p;
-    qb_sim s;
+    qb_sim_storage st; /* the state is opaque (sim.h): caller-owned storage */
+    qb_sim *const s = (qb_sim *)&st;
     int64_t got = 99;
     params(&p, QB_INTEGRATOR_RK4, 10);
-    CHECK(qb_sim_state_size() == (int64_t)sizeof(qb_sim), "state size");
-    CHECK(qb_sim_init(&s, &p, work, WORK_LEN) == QB_OK, "init");
-    CHECK(qb_sim_run_chunk(&s, chunk, 0, &got) == QB_EINVAL && got == 0, "max_rows 0 refused");
-    CHECK(qb_sim_run_chunk(&s, NULL, 5, &got) == QB_EINVAL, "NULL out refused");
+    CHECK(qb_sim_state_size() > 0 && qb_sim_state_size() <= (int64_t)sizeof(qb_sim_storage), "state size");
+    CHECK(qb_sim_init(s, &p, work, WORK_LEN) == QB_OK, "init");
+    CHECK(qb_sim_run_chunk(s, chunk, 0, &got) == QB_EINVAL && got == 0, "max_rows 0 refused");
+    CHECK(qb_sim_run_chunk(s, NULL, 5, &got) == QB_EINVAL, "NULL out refused");
     CHECK(qb_sim_run_chunk(NULL, chunk, 5, &got) == QB_EINVAL, "NULL state refused");
-    CHECK(qb_sim_samples_done(&s) == 0, "refused calls do not step");
+    CHECK(qb_sim_samples_done(s) == 0, "refused calls do not step");
     /* every row written: the trailing 3 periods still run, with no row */
-    CHECK(qb_sim_run_chunk(&s, chunk, 100, &got) == QB_OK && got == 100, "all rows in one chunk (%lld)", (long long)got);
-    CHECK(qb_sim_samples_done(&s) == 1000, "paused after the last row (k = %lld)", (long long)qb_sim_samples_done(&s));
-    CHECK(qb_sim_run_chunk(&s, chunk, 100, &got) == QB_OK && got == 0, "trailing periods");
-    CHECK(qb_sim_samples_done(&s) == N_SAMPLES, "finished (k = %lld)", (long long)qb_sim_samples_done(&s));
+    CHECK(qb_sim_run_chunk(s, chunk, 100, &got) == QB_OK && got == 100, "all rows in one chunk (%lld)", (long long)got);
+    CHECK(qb_sim_samples_done(s) == 1000, "paused after the last row (k = %lld)", (long long)qb_sim_samples_done(s));
+    CHECK(qb_sim_run_chunk(s, chunk, 100, &got) == QB_OK && got == 0, "trailing periods");
+    CHECK(qb_sim_samples_done(s) == N_SAMPLES, "finished (k = %lld)", (long long)qb_sim_samples_done(s));
 }
 
 int main(void)

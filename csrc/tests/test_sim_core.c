@@ -169,15 +169,16 @@ static void print_prng(void)
 /* The public step/log loop (qb_sim_init, qb_sim_step, qb_sim_log) into out. */
 static int64_t run_stepwise(const qb_sim_params *p, double *work, int64_t len, double *out, int64_t n_rows)
 {
-    qb_sim s;
+    qb_sim_storage st; /* the state is opaque (sim.h): caller-owned storage */
+    qb_sim *const s = (qb_sim *)&st;
     int64_t row = 0, k;
-    if (qb_sim_init(&s, p, work, len) != QB_OK)
+    if (qb_sim_init(s, p, work, len) != QB_OK)
         return -1;
     for (k = 1; k <= p->n_samples; ++k) {
-        if (qb_sim_step(&s) != QB_OK)
+        if (qb_sim_step(s) != QB_OK)
             return -2;
         if (k % p->log_every == 0)
-            qb_sim_log(&s, out, row++, n_rows);
+            qb_sim_log(s, out, row++, n_rows);
     }
     return row;
 }
