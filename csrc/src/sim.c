@@ -280,7 +280,7 @@ int qb_sim_init(qb_sim *s, const qb_sim_params *p, double *work, int64_t work_le
                 return QB_EINVAL;
         }
         qbsim_adaptive_init(s);
-        s->fast = 0; /* the fixed-step fast paths are not used */
+        s->fast = QBSIM_FAST_NONE; /* the fixed-step fast paths are not used */
         s->n_general[M] = s->n_general[S] = 0;
     } else {
         qbsim_fast_init(s);
@@ -296,11 +296,11 @@ int qb_sim_step(qb_sim *s)
     if (s->adaptive) {
         if (qbsim_integrate_adaptive(s) != QB_OK)
             return QB_ESTEPS;
-    } else if (s->fast == 1) {
+    } else if (s->fast == QBSIM_FAST_LINEAR) {
         qbsim_integrate_rk4_fast(s);
-    } else if (s->fast == 2) {
+    } else if (s->fast == QBSIM_FAST_SATURATED_TANH) {
         qbsim_integrate_rk4_fric(s);
-    } else if (s->fast == 3) {
+    } else if (s->fast == QBSIM_FAST_LINEAR_SATURATED) {
         qbsim_integrate_rk4_pwl(s);
     } else if (s->p->integrator == QB_INTEGRATOR_RK4) {
         qbsim_integrate_rk4(s);

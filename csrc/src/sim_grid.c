@@ -157,7 +157,8 @@ void qbsim_operator_grid(qb_sim *s)
 
 /* The operator's signals for the period starting at t.  Without a fast path: the grid.  On
  * a fast path, the master's operator part x of the period map and the bound op_var on the
- * input's variation (fast == 2; fast == 3 on demand, qbsim_master_grid_terms): from the
+ * input's variation (QBSIM_FAST_SATURATED_TANH; QBSIM_FAST_LINEAR_SATURATED on demand,
+ * qbsim_master_grid_terms): from the
  * phasors (SINES: only grid point 0 is filled for the log, or the whole grid for the
  * friction paths), from the polynomial of a press segment (grid point 0 only; x = sum_n
  * mom_n e_n, op_var = sum_{n >= 1} |e_n| >= max_v |e(v) - e(0)|), or from the filled grid. */
@@ -171,7 +172,7 @@ void qbsim_operator_signals(qb_sim *s, double t)
     int g, o, i, j, poly;
     s->t_period = t;
     s->grid_ok = 0;
-    if (!s->fast) {
+    if (s->fast == QBSIM_FAST_NONE) {
         qbsim_operator_grid(s);
         return;
     }
@@ -208,14 +209,15 @@ void qbsim_operator_signals(qb_sim *s, double t)
             double s0[QB_SIGNAL_MAX_SINES], c0[QB_SIGNAL_MAX_SINES];
             const int ns = sig->p->n_sines;
             qb_signal_phasors(sig, t, s0, c0);
-            /* friction fast path: the whole grid (the general master may need it) */
-            qb_signal_fill_phasors(sig, s0, c0, xs, dxs, s->fast >= 2 ? ng : 1);
+            /* friction fast paths: the whole grid (the general master may need it) */
+            qb_signal_fill_phasors(sig, s0, c0, xs, dxs, s->fast != QBSIM_FAST_LINEAR ? ng : 1);
             for (o = 0; o < 3; ++o)
                 for (i = 0; i < ns; ++i)
                     x[o] += L->fold_s[g][o][i] * s0[i] + L->fold_c[g][o][i] * c0[i];
         } else {
             signal_fill(sig, t, xs, dxs);
-            if (s->fast != 3) /* fast == 3: only when the period map is taken (below) */
+            /* QBSIM_FAST_LINEAR_SATURATED: only when the period map is taken (below) */
+            if (s->fast != QBSIM_FAST_LINEAR_SATURATED)
                 for (o = 0; o < 3; ++o)
                     for (j = 0; j < ng; ++j)
                         x[o] += L->G[o * ng + j] * (kx * xs[j] + kd * dxs[j]);
@@ -223,12 +225,12 @@ void qbsim_operator_signals(qb_sim *s, double t)
     }
     for (o = 0; o < 3; ++o)
         L->x[o] = x[o];
-    if (s->fast == 2)
+    if (s->fast == QBSIM_FAST_SATURATED_TANH)
         s->op_var = operator_variation(s);
 }
 
-/* fast == 3, before the master's period map is considered: op_var, and the grid signals'
- * part of x (qbsim_operator_signals left it out; most periods do not need it).  Nothing to
+/* QBSIM_FAST_LINEAR_SATURATED, before the master's period map is considered: op_var, and
+ * the grid signals' part of x (qbsim_operator_signals left it out; most periods do not need it).  Nothing to
  * do when the period's input is a polynomial (both are set). */
 void qbsim_master_grid_terms(qb_sim *s)
 {

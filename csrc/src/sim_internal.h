@@ -30,6 +30,19 @@ enum { M = 0, S = 1 };
 
 /* ------------------------------------------------------------ the state (qb_sim) ---- */
 
+/* The RK4 fast path (private accelerators of the fixed-step RK4: the same RK4, precomputed
+ * as affine maps where the model is linear; docs/sim.md "Integrators"), chosen once at init
+ * by qbsim_fast_init (sim_linear.c).  Every fast path falls back to the general path
+ * (sim_rk4.c) sub-step by sub-step where its maps may not be taken. */
+typedef enum {
+    QBSIM_FAST_NONE = 0,             /* none: the general path, or not the RK4 integrator */
+    QBSIM_FAST_LINEAR = 1,           /* both sides linear between events (sim_linear.c) */
+    QBSIM_FAST_SATURATED_TANH = 2,   /* tanh Coulomb friction: the maps where tanh = +-1
+                                      * exactly at every stage (sim_linear.c) */
+    QBSIM_FAST_LINEAR_SATURATED = 3  /* saturated-linear friction: the maps of each friction
+                                      * region, split at |om| = v_c (sim_pwl.c) */
+} qbsim_fast;
+
 /* Internal to sim_linear.c (the RK4 fast path, docs/sim.md "Integrators"): when both sides are
  * linear between events, one RK4 sub-step is an affine map of the state and the stage
  * inputs, and the master's whole period is one (it has no events). */
@@ -88,18 +101,18 @@ struct qb_sim {
     double *y, *v;                      /* controller input/output scratch */
     /* the signals of the current sample */
     double enc[2], acc_meas[2], v_est[2], tau_fb[2], tau_ff[2], tau_cmd[2], rfob_est[2];
-    /* internal to sim_linear.c: the RK4 fast path (both sides linear between events) */
-    int fast;
+    /* internal to sim_linear.c: the RK4 fast path chosen at init (qbsim_fast_init) */
+    qbsim_fast fast;
     qb_sim_linperiod lin_m;
     qb_sim_linstep lin_free, lin_contact; /* slave off / on the wall */
     double *lin_tab;                      /* workspace of the b tables (4 x 6 n_sub) */
     /* internal to sim_linear.c: the RK4 fast path with Coulomb friction where it is saturated
-     * (fast == 2; docs/sim.md "Integrators") */
+     * (QBSIM_FAST_SATURATED_TANH; docs/sim.md "Integrators") */
     double fric_thr[2];  /* |om| above which tanh(om / v_c) is exactly +-1, with margin */
     double fric_iden[3]; /* 1 / (J - L_th dt^2 - L_om dt): master period, slave free, contact */
     double op_var;       /* max_j |e_j - e_0| of the operator input on this period's grid */
     int64_t n_general[2]; /* RK4 sub-steps integrated stage by stage, per side (counter) */
-    /* the saturated-linear friction model (rotor.h; fast == 3, sim_pwl.c; docs/sim.md):
+    /* the saturated-linear friction model (rotor.h; QBSIM_FAST_LINEAR_SATURATED, sim_pwl.c):
      * fric_lin[i] = side i has it with tau_c > 0; its maps in the band |om| < v_c (damping
      * B + tau_c / v_c) beside the maps above, and the master's sub-step maps
      * ([0] outside the band, friction as an input; [1] in the band), rows th, om, a_f
@@ -345,19 +358,23 @@ QBSIM_INTERNAL void qbsim_integrate_rk4(qb_sim *s);
 QBSIM_INTERNAL void qbsim_fast_init(qb_sim *s);
 /* sim_grid.c: the operator's signals for the period starting at t. */
 QBSIM_INTERNAL void qbsim_operator_signals(qb_sim *s, double t);
-/* sim_linear.c: RK4 over the period on the linear fast path (fast == 1). */
+/* sim_linear.c: RK4 over the period on the linear fast path (QBSIM_FAST_LINEAR). */
 QBSIM_INTERNAL void qbsim_integrate_rk4_fast(qb_sim *s);
-/* sim_linear.c: RK4 over the period with saturated Coulomb friction (fast == 2). */
+/* sim_linear.c: RK4 over the period where the tanh friction is saturated
+ * (QBSIM_FAST_SATURATED_TANH). */
 QBSIM_INTERNAL void qbsim_integrate_rk4_fric(qb_sim *s);
 /* sim_grid.c: the press segments' polynomial constants (at init). */
 QBSIM_INTERNAL void qbsim_press_poly_init(qb_sim *s);
 /* sim_grid.c: fill this period's operator grid (thi, thid, tauh) if it is not filled yet. */
 QBSIM_INTERNAL void qbsim_operator_grid(qb_sim *s);
-/* sim_grid.c: fast == 3, the master's op_var and grid part of its period map, on demand. */
+/* sim_grid.c: QBSIM_FAST_LINEAR_SATURATED, the master's op_var and grid part of its period
+ * map, on demand. */
 QBSIM_INTERNAL void qbsim_master_grid_terms(qb_sim *s);
-/* sim_pwl.c: the master's band-period tables (fast == 3, after its sub-step maps). */
+/* sim_pwl.c: the master's band-period tables (QBSIM_FAST_LINEAR_SATURATED, after its
+ * sub-step maps). */
 QBSIM_INTERNAL void qbsim_pwl_master_band_init(qb_sim *s);
-/* sim_pwl.c: RK4 over the period with the saturated-linear friction model (fast == 3). */
+/* sim_pwl.c: RK4 over the period with the saturated-linear friction model
+ * (QBSIM_FAST_LINEAR_SATURATED). */
 QBSIM_INTERNAL void qbsim_integrate_rk4_pwl(qb_sim *s);
 /* sim_ode.c: the adaptive integrator's initial state and modes (after the plant blocks). */
 QBSIM_INTERNAL void qbsim_adaptive_init(qb_sim *s);

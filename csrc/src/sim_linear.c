@@ -232,7 +232,8 @@ static void master_fold(qb_sim *s, const lin_raw *r)
     }
 }
 
-/* The master's sub-step map (fast == 3) from its raw map: rows th, om, a_f increment. */
+/* The master's sub-step map (QBSIM_FAST_LINEAR_SATURATED) from its raw map: rows th, om,
+ * a_f increment. */
 static void master_sub_store(qb_sim *s, int band, const lin_raw *r)
 {
     int o, k;
@@ -253,7 +254,7 @@ void qbsim_fast_init(qb_sim *s)
     const double de = e->type == QB_ENV_KELVIN_VOIGT ? e->damping : 0.0;
     lin_raw r;
     int i;
-    s->fast = 0;
+    s->fast = QBSIM_FAST_NONE;
     for (i = 0; i < 2; ++i) {
         s->fric_thr[i] = -HUGE_VAL; /* no friction on this side: always "saturated" */
         s->n_general[i] = 0;
@@ -263,13 +264,13 @@ void qbsim_fast_init(qb_sim *s)
     if (p->integrator != QB_INTEGRATOR_RK4 || p->force_general != 0)
         return;
     if (linear_side(p, M) && linear_side(p, S)) {
-        s->fast = 1;
+        s->fast = QBSIM_FAST_LINEAR;
     } else if (!p->accel.gravity && e->type != QB_ENV_HUNT_CROSSLEY &&
                (s->fric_lin[M] || s->tau_c[M] == 0.0) && (s->fric_lin[S] || s->tau_c[S] == 0.0)) {
         /* saturated-linear friction (sim_pwl.c): linear in every region */
         const double ts = p->ts, kh = p->op.stiffness, dh = p->op.damping;
         const double den = Jm - kh * ts * ts - (s->B[M] + dh) * ts;
-        s->fast = 3;
+        s->fast = QBSIM_FAST_LINEAR_SATURATED;
         if (s->fric_lin[M])
             s->fric_thr[M] = (1.0 + 1e-9) * p->rotor[M].coulomb_velocity;
         s->fric_iden[0] = den > 0.0 ? 1.0 / den : 0.0;
@@ -279,7 +280,7 @@ void qbsim_fast_init(qb_sim *s)
         const double ts = p->ts, kh = p->op.stiffness, dh = p->op.damping;
         const double den[3] = {Jm - kh * ts * ts - (s->B[M] + dh) * ts, Js - s->B[S] * h,
                                Js - ke * h * h - (s->B[S] + de) * h};
-        s->fast = 2;
+        s->fast = QBSIM_FAST_SATURATED_TANH;
         for (i = 0; i < 2; ++i)
             if (s->tau_c[i] > 0.0)
                 s->fric_thr[i] = FRIC_SAT * p->rotor[i].coulomb_velocity;
@@ -291,7 +292,7 @@ void qbsim_fast_init(qb_sim *s)
     lin_raw_build(&r, -p->op.stiffness / Jm, -(s->B[M] + p->op.damping) / Jm, h, 0.0, s->acc_k,
                   s->acc_weights, 0.0, 0.0, 0.0);
     master_fold(s, &r);
-    if (s->fast == 3) { /* the master's sub-step maps: outside the band, and in it */
+    if (s->fast == QBSIM_FAST_LINEAR_SATURATED) { /* the master's sub-step maps */
         const double cb = s->fric_lin[M] ? s->tau_c[M] * s->inv_vc[M] : 0.0;
         master_sub_store(s, 0, &r);
         lin_raw_build(&r, -p->op.stiffness / Jm, -((s->B[M] + p->op.damping) + cb) / Jm, h, 0.0,
@@ -304,7 +305,7 @@ void qbsim_fast_init(qb_sim *s)
     lin_raw_build(&r, -ke / Js, -(s->B[S] + de) / Js, h, ke * e->position / Js, s->acc_k,
                   s->acc_weights, ke, de, e->position);
     slave_fold(s, &s->lin_contact, s->lin_tab + 6 * s->n_sub, &r);
-    if (s->fast == 3) { /* the slave's band maps: damping B + tau_c / v_c */
+    if (s->fast == QBSIM_FAST_LINEAR_SATURATED) { /* slave band maps: B + tau_c / v_c */
         const double cb = s->fric_lin[S] ? s->tau_c[S] * s->inv_vc[S] : 0.0;
         lin_raw_build(&r, 0.0, -(s->B[S] + cb) / Js, h, 0.0, s->acc_k, s->acc_weights, 0.0, 0.0, 0.0);
         slave_fold(s, &s->lin_free_band, s->lin_tab + 12 * s->n_sub, &r);
@@ -386,8 +387,8 @@ void qbsim_integrate_rk4_fast(qb_sim *s)
     s->af[S] = af;
 }
 
-/* RK4 over the period with Coulomb friction (fast == 2).  In IEEE double tanh(x) is exactly
- * +-1 for |x| >= 19.0616 (glibc 2.36; checked by a test), so while |om| / v_c >= FRIC_SAT
+/* RK4 over the period with Coulomb friction (QBSIM_FAST_SATURATED_TANH).  In IEEE double
+ * tanh(x) is exactly +-1 for |x| >= 19.0616 (glibc 2.36; checked by a test), so while |om| / v_c >= FRIC_SAT
  * (25, a margin) at every RK4 stage the friction term is the constant -tau_c sigma and the
  * affine maps of the linear fast path apply, with -tau_c sigma added to the held command
  * u[k] (it enters every stage like u[k]).  The stages are not formed, so their velocities

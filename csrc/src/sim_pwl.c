@@ -1,6 +1,6 @@
 /* The RK4 fast path with the saturated-linear friction model (rotor.h, docs/sim.md
- * "Integrators"; fast == 3): smooth_sign(om) = clamp(om / v_c, -1, 1) is linear in each of
- * the three regions om <= -v_c, |om| < v_c (the band: extra viscous damping tau_c / v_c),
+ * "Integrators"; QBSIM_FAST_LINEAR_SATURATED): smooth_sign(om) = clamp(om / v_c, -1, 1) is
+ * linear in each of the three regions om <= -v_c, |om| < v_c (the band: extra viscous damping tau_c / v_c),
  * om >= v_c (the constant +-tau_c).  Like the contact mode of the slave, the region is held
  * fixed inside an RK4 step and a step whose end lies in another region is split at the
  * crossing (qbsim_pwl_substep, sim_rk4.c), so that no RK4 step straddles the kink.  Then a
