@@ -214,6 +214,11 @@ static void sample(qb_sim *s)
 
 int qb_sim_init(qb_sim *s, const qb_sim_params *p, double *work, int64_t work_len)
 {
+    return qbsim_init_opts(s, p, work, work_len, 0u);
+}
+
+int qbsim_init_opts(qb_sim *s, const qb_sim_params *p, double *work, int64_t work_len, unsigned flags)
+{
     double *ctrl_state[2], *act_ring[2], *chan_state[2], *sig_state[2];
     const double pi = 3.141592653589793238462643383279;
     int i, j, rc = 0;
@@ -222,6 +227,7 @@ int qb_sim_init(qb_sim *s, const qb_sim_params *p, double *work, int64_t work_le
     if (work_len < layout(p, NULL, NULL, ctrl_state, act_ring, chan_state, sig_state))
         return QB_ESIZE;
     s->p = p;
+    s->run_flags = flags;
     (void)layout(p, work, s, ctrl_state, act_ring, chan_state, sig_state);
     s->n_sub = p->substeps;
     s->n_grid = 2 * p->substeps + 1;
@@ -401,6 +407,12 @@ int qb_sim_run_counted(const qb_sim_params *p, double *work, int64_t work_len, d
 int qb_sim_run_stats(const qb_sim_params *p, double *work, int64_t work_len, double *out,
                      int64_t n_rows, int64_t *rows_done, int64_t *stats)
 {
+    return qbsim_run_opts(p, work, work_len, out, n_rows, rows_done, stats, 0u);
+}
+
+int qbsim_run_opts(const qb_sim_params *p, double *work, int64_t work_len, double *out, int64_t n_rows,
+                   int64_t *rows_done, int64_t *stats, unsigned flags)
+{
     qb_sim s;
     int64_t row = 0, countdown;
     int rc;
@@ -408,9 +420,9 @@ int qb_sim_run_stats(const qb_sim_params *p, double *work, int64_t work_len, dou
         *rows_done = 0;
     if (stats != NULL)
         memset(stats, 0, QB_SIM_N_STATS * sizeof *stats);
-    if (out == NULL)
+    if (out == NULL || (flags & ~QBSIM_RUN_KNOWN_FLAGS) != 0u)
         return QB_EINVAL;
-    rc = qb_sim_init(&s, p, work, work_len);
+    rc = qbsim_init_opts(&s, p, work, work_len, flags);
     if (rc != QB_OK)
         return rc;
     if (n_rows < qb_sim_n_rows(p))

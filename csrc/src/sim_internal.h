@@ -101,8 +101,10 @@ struct qb_sim {
     double *y, *v;                      /* controller input/output scratch */
     /* the signals of the current sample */
     double enc[2], acc_meas[2], v_est[2], tau_fb[2], tau_ff[2], tau_cmd[2], rfob_est[2];
-    /* internal to sim_linear.c: the RK4 fast path chosen at init (qbsim_fast_init) */
+    /* internal to sim_linear.c: the RK4 fast path chosen at init (qbsim_fast_init), and the
+     * QBSIM_RUN_* flags of qbsim_init_opts that may forbid it */
     qbsim_fast fast;
+    unsigned run_flags;
     qb_sim_linperiod lin_m;
     qb_sim_linstep lin_free, lin_contact; /* slave off / on the wall */
     double *lin_tab;                      /* workspace of the b tables (4 x 6 n_sub) */
@@ -343,6 +345,22 @@ static inline void master_period(const qb_sim_linperiod *Lm, double thm, double 
 }
 
 /* ------------------------------------------------------ cross-file functions ---- */
+
+/* Flags of the internal entry points below (not part of the parameters, so not of the ABI
+ * that callers fill in): QBSIM_RUN_FORCE_GENERAL never takes the RK4 fast paths (every
+ * sub-step stage by stage), for the tests that compare a fast path with the general one. */
+enum { QBSIM_RUN_FORCE_GENERAL = 1u };
+/* Flags this core knows (qbsim_run_opts refuses others with QB_EINVAL). */
+#define QBSIM_RUN_KNOWN_FLAGS 1u
+
+/* sim.c: qb_sim_init with QBSIM_RUN_* flags (qb_sim_init: flags 0). */
+QBSIM_INTERNAL int qbsim_init_opts(qb_sim *s, const qb_sim_params *p, double *work, int64_t work_len,
+                                   unsigned flags);
+/* sim.c: qb_sim_run_stats with QBSIM_RUN_* flags.  Exported from the shared library (not
+ * hidden, though internal) because the Python tests reach it through ctypes
+ * (tests/sim/sim_support.py); no public header declares it. */
+int qbsim_run_opts(const qb_sim_params *p, double *work, int64_t work_len, double *out, int64_t n_rows,
+                   int64_t *rows_done, int64_t *stats, unsigned flags);
 
 /* sim_rk4.c: the accelerometer filter's exact-update weights for l = w dt (W[0] = e^-l). */
 QBSIM_INTERNAL void qbsim_filter_weights(double l, double W[4]);

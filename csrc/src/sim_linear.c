@@ -261,7 +261,7 @@ void qbsim_fast_init(qb_sim *s)
     }
     s->fric_iden[0] = s->fric_iden[1] = s->fric_iden[2] = 0.0;
     s->op_var = 0.0;
-    if (p->integrator != QB_INTEGRATOR_RK4 || p->force_general != 0)
+    if (p->integrator != QB_INTEGRATOR_RK4 || (s->run_flags & QBSIM_RUN_FORCE_GENERAL))
         return;
     if (linear_side(p, M) && linear_side(p, S)) {
         s->fast = QBSIM_FAST_LINEAR;

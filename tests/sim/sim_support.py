@@ -43,6 +43,35 @@ def cc():
     return exe
 
 
+#: csrc/src/sim_internal.h QBSIM_RUN_FORCE_GENERAL: never take the RK4 fast paths.
+RUN_FORCE_GENERAL = 1
+
+
+def run_opts(p, flags=0):
+    """The core's internal entry point qbsim_run_opts (sim_internal.h): qb_sim_run_stats of the
+    parameters ``p`` (a SimParams) with QBSIM_RUN_* ``flags`` (not part of the parameters, so
+    not of the ABI).  Returns (rc, rows written, out [signals x rows], stats list)."""
+    import ctypes
+
+    import numpy as np
+
+    from qbilateral.sim import _native as N
+
+    L = N.lib()
+    P = ctypes.POINTER(ctypes.c_double)
+    f = L.qbsim_run_opts  # a test-only symbol: its prototype is declared here, not in _native
+    f.argtypes = [ctypes.POINTER(N.SimParams), P, ctypes.c_int64, P, ctypes.c_int64, ctypes.POINTER(ctypes.c_int64),
+                  ctypes.POINTER(ctypes.c_int64), ctypes.c_uint]  # fmt: skip
+    f.restype = ctypes.c_int
+    wlen = int(L.qb_sim_workspace_len(ctypes.byref(p)))
+    rows = int(L.qb_sim_n_rows(ctypes.byref(p)))
+    work, out = np.zeros(max(wlen, 1)), np.zeros((len(N.signal_names()), max(rows, 1)))
+    done, stats = ctypes.c_int64(), (ctypes.c_int64 * N.N_STATS)()
+    rc = f(ctypes.byref(p), work.ctypes.data_as(P), wlen, out.ctypes.data_as(P), rows, ctypes.byref(done), stats,
+           flags)  # fmt: skip
+    return rc, done.value, out[:, :rows], list(stats)
+
+
 #: The smooth (tanh) friction regularization on both sides and in the feed-forward, for
 #: tests of the tanh paths on the paper's scenario files (which use "linear_saturated").
 TANH = {"plant.master.friction_model": "tanh", "plant.slave.friction_model": "tanh", "feedforward.friction_model": "tanh"}

@@ -1,7 +1,8 @@
 """The RK4 fast path with Coulomb friction (docs/sim.md "Integrators"): where tanh(om / v_c)
 is exactly +-1 at every stage the precomputed affine maps run with the friction as a
-constant input.  It must agree with the stage-by-stage path (forced by the params' internal
-``force_general`` flag) to rounding, and it must actually be taken."""
+constant input.  It must agree with the stage-by-stage path (forced by the core's internal
+entry point qbsim_run_opts with QBSIM_RUN_FORCE_GENERAL) to rounding, and it must actually
+be taken."""
 
 from __future__ import annotations
 
@@ -16,25 +17,18 @@ from qbilateral.experiments.scenarios import load_experiment, method_config
 from qbilateral.sim import ScenarioConfig, build_params
 from qbilateral.sim import _native as N
 
-from sim_support import ROOT, TANH, native  # noqa: F401 (fixture)
+from sim_support import RUN_FORCE_GENERAL, ROOT, TANH, native, run_opts  # noqa: F401 (fixture)
 
-_P = ctypes.POINTER(ctypes.c_double)
 
 
 def run_counted(cfg, des, force_general):
-    """qb_sim_run_counted: the logged columns (dict) and the general-path sub-step counts."""
-    L = N.lib()
+    """The run (qbsim_run_opts, the general path forced or not): the logged columns (dict)
+    and the general-path sub-step counts."""
     p, keep = build_params(cfg, des)
-    p.force_general = 1 if force_general else 0
-    wlen = int(L.qb_sim_workspace_len(ctypes.byref(p)))
-    rows = int(L.qb_sim_n_rows(ctypes.byref(p)))
-    work, out = np.zeros(max(wlen, 1)), np.zeros((len(N.signal_names()), rows))
-    done, ng = ctypes.c_int64(), (ctypes.c_int64 * 2)()
-    rc = L.qb_sim_run_counted(ctypes.byref(p), work.ctypes.data_as(_P), wlen, out.ctypes.data_as(_P), rows,
-                              ctypes.byref(done), ng)  # fmt: skip
-    assert rc == N.QB_OK and done.value == rows and keep is not None
+    rc, done, out, stats = run_opts(p, RUN_FORCE_GENERAL if force_general else 0)
+    assert rc == N.QB_OK and done == int(N.lib().qb_sim_n_rows(ctypes.byref(p))) and keep is not None
     total = int(p.n_samples) * int(p.substeps)
-    return dict(zip(N.signal_names(), out)), (ng[0], ng[1]), total
+    return dict(zip(N.signal_names(), out)), (stats[0], stats[1]), total
 
 
 def test_tanh_is_exactly_one_above_the_margin():

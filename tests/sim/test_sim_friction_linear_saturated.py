@@ -1,9 +1,9 @@
 """The saturated-linear friction model (``plant.*.friction_model = "linear_saturated"``,
 smooth_sign(om) = clamp(om / v_c, -1, 1); docs/sim.md "Models", "Integrators"): every region
 is linear, so the RK4 fast path runs the precomputed maps of each region and splits a
-sub-step at |om| = v_c.  It must agree with the forced stage-by-stage path (the params'
-internal ``force_general`` flag) to rounding, be taken for almost every sub-step, and
-integrate the model itself correctly (closed forms of a free rotor)."""
+sub-step at |om| = v_c.  It must agree with the forced stage-by-stage path (the core's
+internal QBSIM_RUN_FORCE_GENERAL flag of qbsim_run_opts) to rounding, be taken for almost
+every sub-step, and integrate the model itself correctly (closed forms of a free rotor)."""
 
 from __future__ import annotations
 

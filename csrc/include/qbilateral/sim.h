@@ -103,9 +103,6 @@ typedef struct {
     double nominal_inertia[2], nominal_damping[2]; /* J_n, B_n of the RFOB */
     qb_controller_params ctrl;
     uint64_t seed;
-    /* Internal, for tests: nonzero = never take the RK4 fast paths (every sub-step stage by
-     * stage).  0 (the default, e.g. after memset) = choose them automatically. */
-    int force_general;
     /* QB_INTEGRATOR_ADAPTIVE: local error per step and state component
      * |e_i| <= atol + rtol max(|x_i|), both > 0 (unused by the fixed-step integrators) */
     double rtol, atol;

@@ -184,7 +184,6 @@ class SimParams(ctypes.Structure):
         ("nominal_damping", c_double * 2),
         ("ctrl", ControllerParams),
         ("seed", c_uint64),
-        ("force_general", c_int),  # tests only: 1 = never take the RK4 fast paths
         ("rtol", c_double),  # adaptive integrator's tolerances
         ("atol", c_double),
         ("plant", PlantParams * 2),  # n = 0: the rigid rotor of rotor[i]
