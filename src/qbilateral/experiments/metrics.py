@@ -20,6 +20,12 @@ quantization noise drives through the controller.
 :class:`OnlineMetrics` computes the same figures over a run given in chunks (the
 high-pass filter's state carried from chunk to chunk), in memory that does not grow with
 the run: equal to :func:`metrics` of the whole log to rounding (tests/sim/test_sim_stream.py).
+
+The high-pass is the Butterworth biquad of ``scipy.signal.butter`` (bilinear transform with
+the cutoff prewarped), written here in closed form and run through the C core's state-space
+block (:func:`qbilateral.sim.ss_filter`): scipy.signal would cost a simulation 50-70 MB of
+resident memory (it imports scipy.stats, optimize, interpolate, ...) for one filter.  It
+equals butter + sosfilt to rounding (tests/unit/test_metrics_highpass.py).
 """
 
 from __future__ import annotations
@@ -34,6 +40,7 @@ __all__ = [
     "true_error_signals",
     "metrics",
     "input_oscillation",
+    "highpass_biquad",
     "OnlineMetrics",
 ]
 
@@ -54,13 +61,56 @@ def error_signals(run: dict) -> dict:
     }
 
 
+def highpass_biquad(cutoff_hz: float, dt: float) -> tuple:
+    """The second-order Butterworth high-pass at ``cutoff_hz`` [Hz] for samples ``dt`` [s]
+    apart, as ``(b, a)`` with ``a[0] = 1``: the bilinear transform of
+    ``s^2 / (s^2 + sqrt(2) W s + W^2)``, ``W = (2 / dt) tan(pi cutoff_hz dt)`` prewarped,
+    as ``scipy.signal.butter(2, cutoff_hz, "highpass", fs=1/dt)`` designs it.
+
+    Examples
+    --------
+    >>> b, a = highpass_biquad(100.0, 200e-6)
+    >>> float(sum(b))  # no gain at DC
+    0.0
+    """
+    k = 2.0 / dt
+    w = k * np.tan(np.pi * cutoff_hz * dt)
+    k2, w2, r = k * k, w * w, np.sqrt(2.0) * w * k
+    a0 = k2 + r + w2
+    b = np.array([k2, -2.0 * k2, k2]) / a0
+    a = np.array([1.0, (2.0 * w2 - 2.0 * k2) / a0, (k2 - r + w2) / a0])
+    return b, a
+
+
+def _biquad_state_space(b, a) -> tuple:
+    """(A, B, C, D) of the biquad in direct form II transposed: ``v = b0 y + x1``,
+    ``x1 <- (b1 - a1 b0) y - a1 x1 + x2``, ``x2 <- (b2 - a2 b0) y - a2 x1``."""
+    A = np.array([[-a[1], 1.0], [-a[2], 0.0]])
+    B = np.array([[b[1] - a[1] * b[0]], [b[2] - a[2] * b[0]]])
+    return A, B, np.array([[1.0, 0.0]]), np.array([[b[0]]])
+
+
+class _HighPass:
+    """The input-oscillation high-pass of one signal, from rest, its state carried from
+    call to call (the core's ss block, :func:`qbilateral.sim.ss_filter`)."""
+
+    def __init__(self, cutoff_hz: float, dt: float):
+        self.abcd = _biquad_state_space(*highpass_biquad(cutoff_hz, dt))
+        self.state = None
+
+    def __call__(self, x) -> np.ndarray:
+        from ..sim import ss_filter
+
+        x = np.ascontiguousarray(x, dtype=float).reshape(-1, 1)
+        if self.state is None:
+            self.state = np.zeros(4)
+        return ss_filter(*self.abcd, x, state=self.state)[:, 0]
+
+
 def input_oscillation(run: dict, ts: float, cutoff_hz: float = INPUT_OSCILLATION_CUTOFF_HZ) -> float:
     """RMS [N m] of the high-passed torque commands, averaged over master and slave."""
-    from scipy.signal import butter, sosfilt
-
     dt = float(run["t"][1] - run["t"][0]) if len(run["t"]) > 1 else ts
-    sos = butter(2, cutoff_hz, btype="highpass", fs=1.0 / dt, output="sos")
-    hp = [sosfilt(sos, run[k]) for k in ("tau_fb_m", "tau_fb_s")]
+    hp = [_HighPass(cutoff_hz, dt)(run[k]) for k in ("tau_fb_m", "tau_fb_s")]
     return float(np.sqrt(np.mean(np.concatenate(hp) ** 2)))
 
 
@@ -104,8 +154,8 @@ class OnlineMetrics:
     ``qbilateral.sim.iter_chunks``); :meth:`result` gives the dict of :func:`metrics` for
     all rows so far.  Sums of squares and maxima are kept per signal; the input-oscillation
     high-pass (:func:`input_oscillation`: Butterworth, designed at the log's own spacing
-    t[1] - t[0] as there, so the first row waits for the second) runs through
-    ``scipy.signal.sosfilt`` with its state ``zi`` carried across chunks.
+    t[1] - t[0] as there, so the first row waits for the second) runs with its state
+    carried across chunks.
 
     Parameters
     ----------
@@ -124,7 +174,7 @@ class OnlineMetrics:
         self._true_sq = {k: 0.0 for k in SIGNALS}
         self._rfob_sq = {"m": 0.0, "s": 0.0}
         self._hp_sq = 0.0
-        self._sos = self._zi = None
+        self._hp = None
         self._pending = None  # the first row's torque commands until the spacing is known
 
     def update(self, run: dict) -> None:
@@ -144,7 +194,7 @@ class OnlineMetrics:
         for side in self._rfob_sq:
             self._rfob_sq[side] += float(np.sum(np.square(run[f"rfob_{side}"] - run[f"tau_reac_{side}"])))
         tau = np.stack([np.asarray(run["tau_fb_m"], dtype=float), np.asarray(run["tau_fb_s"], dtype=float)])
-        if self._sos is None:
+        if self._hp is None:
             if self._pending is not None:  # the second row: now t[1] - t[0] is known
                 tau = np.concatenate([self._pending, tau], axis=1)
                 dt = float(t[0] - self.t_first)
@@ -158,17 +208,11 @@ class OnlineMetrics:
         self._filter(tau)
 
     def _design(self, dt: float) -> None:
-        from scipy.signal import butter
-
-        self._sos = butter(2, self.cutoff_hz, btype="highpass", fs=1.0 / dt, output="sos")
-        self._zi = np.zeros((2, self._sos.shape[0], 2))  # per side: sosfilt's state, from rest
+        self._hp = [_HighPass(self.cutoff_hz, dt) for _ in range(2)]  # per side, from rest
 
     def _filter(self, tau: np.ndarray) -> None:
-        from scipy.signal import sosfilt
-
         for i in range(2):
-            hp, self._zi[i] = sosfilt(self._sos, tau[i], zi=self._zi[i])
-            self._hp_sq += float(np.sum(np.square(hp)))
+            self._hp_sq += float(np.sum(np.square(self._hp[i](tau[i]))))
 
     def result(self) -> dict:
         """The dict of :func:`metrics` over every row so far (SI units: rad, N m)."""
