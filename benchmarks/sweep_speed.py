@@ -98,7 +98,7 @@ def main(argv=None) -> int:
     print(f"sweep_speed: reference problem (10 s, semi-implicit Euler), {args.points} points over noise.seed, metrics only, {cores} cores")
     tmp = Path(tempfile.mkdtemp(prefix="qb-sweep-speed-"))
     try:
-        # warm-up: every import (scipy.signal for the metrics, pyarrow, the C core) and a
+        # warm-up: every import (the metrics, pyarrow, the C core) and a
         # design, so that no timed mode pays for them
         warm = _write(tmp, "warm0.toml", _spec(2, 800_000))
         _sequential(load_spec(warm))

@@ -234,10 +234,8 @@ def design_chunk(ctx: dict, task: dict) -> dict:
 
 
 def preload() -> None:
-    """Import what a point needs (scipy.signal, the analysis, the C core) in this process,
+    """Import what a point needs (the analysis, the metrics, the C core) in this process,
     so that forked workers start with it instead of each importing it on its first point."""
-    import scipy.signal  # noqa: F401  (the input-oscillation filter)
-
     from ..analysis import stability  # noqa: F401
     from ..experiments import metrics  # noqa: F401
     from ..sim import _native
