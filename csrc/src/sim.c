@@ -91,7 +91,7 @@ static int valid_params(const qb_sim_params *p)
         return 0;
     if (!(p->op.inertia >= 0.0) || !valid_signal(&p->op.motion) || !valid_signal(&p->op.torque))
         return 0;
-    if (p->env.type < QB_ENV_NONE || p->env.type > QB_ENV_HUNT_CROSSLEY ||
+    if (p->env.type < QB_ENV_NONE || p->env.type >= QB_ENV_N_TYPES ||
         (p->env.type == QB_ENV_HUNT_CROSSLEY && !(p->env.exponent > 0.0)))
         return 0;
     if (p->ctrl.n_in < 1 || p->ctrl.n_states < 0 || p->ctrl.D == NULL || p->ctrl.L == NULL)

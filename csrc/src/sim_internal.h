@@ -372,7 +372,11 @@ QBSIM_INTERNAL st2 qbsim_pwl_substep(qb_sim *s, int side, st2 y, double *af, int
 /* sim_rk4.c: RK4 over the period, stage by stage (the general path). */
 QBSIM_INTERNAL void qbsim_integrate_rk4(qb_sim *s);
 
-/* sim_linear.c: choose the fast path (s->fast) and precompute its maps. */
+/* sim_linear.c: the fast path the parameters may take, decided by one allowlist that asks
+ * each model (friction, environment, operator, accelerometer, plant) whether it is linear
+ * between events: a model kind it does not list runs the general path (QBSIM_FAST_NONE). */
+QBSIM_INTERNAL qbsim_fast qbsim_fast_mode(const qb_sim_params *p, unsigned flags);
+/* sim_linear.c: choose the fast path (s->fast, qbsim_fast_mode) and precompute its maps. */
 QBSIM_INTERNAL void qbsim_fast_init(qb_sim *s);
 /* sim_grid.c: the operator's signals for the period starting at t. */
 QBSIM_INTERNAL void qbsim_operator_signals(qb_sim *s, double t);

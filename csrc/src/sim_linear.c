@@ -105,12 +105,116 @@ static void lin_raw_build(lin_raw *m, double a, double b, double h, double u_c, 
     }
 }
 
-/* 1 when side i's model is linear between events (see above). */
-static int linear_side(const qb_sim_params *p, int side)
+/* ------------------------------------------- fast-path eligibility: one allowlist ---- */
+
+/* How a model behaves between events, as the affine maps need it:
+ *   LIN_AFFINE     affine in the state (a constant-coefficient linear law plus inputs);
+ *   LIN_PIECEWISE  affine in each of a few regions with known bounds (the maps of each
+ *                  region, a sub-step split where the region changes: sim_pwl.c);
+ *   LIN_SATURATED  affine only where it is saturated (tanh = +-1 exactly: sim_linear.c);
+ *   LIN_NO         none of these: never on the maps.
+ * Every model is asked by a switch over its kinds that lists the kinds the maps were built
+ * for; any other kind (a model added later, a value not known here) answers LIN_NO, so a
+ * new nonlinear element runs the general path until it is listed on purpose. */
+typedef enum { LIN_NO = 0, LIN_AFFINE, LIN_PIECEWISE, LIN_SATURATED } lin_class;
+
+/* Coulomb friction of rotor r (rotor.h). */
+static lin_class friction_linearity(const qb_rotor_params *r)
 {
-    if (p->rotor[side].coulomb != 0.0 || p->accel.gravity)
-        return 0;
-    return side == M || p->env.type != QB_ENV_HUNT_CROSSLEY;
+    if (r->coulomb == 0.0) /* no friction term at all, whatever its model */
+        return LIN_AFFINE;
+    switch (r->friction_model) {
+    case QB_FRICTION_LINEAR_SATURATED:
+        return LIN_PIECEWISE;
+    case QB_FRICTION_TANH:
+        return LIN_SATURATED;
+    default:
+        return LIN_NO;
+    }
+}
+
+/* The environment on the slave (environment.h), in a contact mode held by the integrator;
+ * ke, de: its force's coefficients f = ke (th - th_w) + de om on the maps (0 for none).
+ * Kelvin-Voigt's no-pull clamp is checked at the stages of every contact sub-step
+ * (lin_pulls), so the clamped force never runs on the maps. */
+static lin_class environment_linearity(const qb_env_params *e, double *ke, double *de)
+{
+    *ke = *de = 0.0;
+    switch (e->type) {
+    case QB_ENV_NONE:
+        return LIN_AFFINE;
+    case QB_ENV_KELVIN_VOIGT:
+        *ke = e->stiffness;
+        *de = e->damping;
+        return LIN_AFFINE;
+    default: /* Hunt-Crossley (delta^n), and any kind not listed here */
+        return LIN_NO;
+    }
+}
+
+/* A prescribed operator signal (signal.h): an input of the maps (a function of t only). */
+static lin_class signal_linearity(const qb_signal_params *g)
+{
+    switch (g->type) {
+    case QB_SIGNAL_ZERO:
+    case QB_SIGNAL_SINES:
+    case QB_SIGNAL_PRESS:
+    case QB_SIGNAL_SERIES:
+        return LIN_AFFINE;
+    default:
+        return LIN_NO;
+    }
+}
+
+/* The operator on the master (operator.h): its impedance F = Kh (th_int - th) + Dh (c th_int'
+ * - om) + tau_h is affine in (th, om) with the signals as inputs, and its inertia joins J. */
+static lin_class operator_linearity(const qb_operator_params *op)
+{
+    return signal_linearity(&op->motion) == LIN_AFFINE && signal_linearity(&op->torque) == LIN_AFFINE
+               ? LIN_AFFINE
+               : LIN_NO;
+}
+
+/* The accelerometer's filter input (sensors.h): (r / g0) th'' is linear, the gravity term
+ * cos(th + phi0) is not. */
+static lin_class accelerometer_linearity(const qb_accel_params *a)
+{
+    return a->gravity ? LIN_NO : LIN_AFFINE;
+}
+
+/* Side i's plant: the maps are built for the rigid rotor of rotor[i] (a plant block of its
+ * own, plant[i].n > 0, is any device and runs on the adaptive integrator only). */
+static lin_class plant_linearity(const qb_sim_params *p, int side)
+{
+    return p->plant[side].n == 0 ? LIN_AFFINE : LIN_NO;
+}
+
+qbsim_fast qbsim_fast_mode(const qb_sim_params *p, unsigned flags)
+{
+    lin_class fr[2];
+    double ke, de;
+    int i, piecewise = 0, saturated = 0;
+    if (p->integrator != QB_INTEGRATOR_RK4 || (flags & QBSIM_RUN_FORCE_GENERAL))
+        return QBSIM_FAST_NONE;
+    if (environment_linearity(&p->env, &ke, &de) != LIN_AFFINE || operator_linearity(&p->op) != LIN_AFFINE ||
+        accelerometer_linearity(&p->accel) != LIN_AFFINE)
+        return QBSIM_FAST_NONE;
+    for (i = 0; i < 2; ++i) {
+        if (plant_linearity(p, i) != LIN_AFFINE)
+            return QBSIM_FAST_NONE;
+        fr[i] = friction_linearity(&p->rotor[i]);
+        if (fr[i] == LIN_NO)
+            return QBSIM_FAST_NONE;
+        piecewise |= fr[i] == LIN_PIECEWISE;
+        saturated |= fr[i] == LIN_SATURATED;
+    }
+    if (!piecewise && !saturated)
+        return QBSIM_FAST_LINEAR;
+    if (!saturated) /* each side piecewise linear or without friction */
+        return QBSIM_FAST_LINEAR_SATURATED;
+    if (!piecewise) /* each side tanh or without friction */
+        return QBSIM_FAST_SATURATED_TANH;
+    return QBSIM_FAST_NONE; /* tanh beside the saturated-linear model: no path has both */
 }
 
 /* The slave's sub-step map of one mode with the drive folded in (tab: 6 per sub-step). */
@@ -146,9 +250,8 @@ static void slave_fold(const qb_sim *s, qb_sim_linstep *L, double *tab, const li
     }
     L->b = tab;
     { /* the no-pull pre-test's constants (sim_pwl.c) */
-        const qb_env_params *e = &s->p->env;
-        const double ke = e->type == QB_ENV_KELVIN_VOIGT ? e->stiffness : 0.0;
-        const double de = e->type == QB_ENV_KELVIN_VOIGT ? e->damping : 0.0;
+        double ke, de;
+        (void)environment_linearity(&s->p->env, &ke, &de);
         L->pull_a = L->pull_b = 0.0;
         for (k = 0; k < 3; ++k) {
             const double da = fabs(L->f_y[k][0] - ke), db = fabs(L->f_y[k][1] - de);
@@ -250,44 +353,36 @@ void qbsim_fast_init(qb_sim *s)
     const qb_sim_params *p = s->p;
     const qb_env_params *e = &p->env;
     const double h = s->h, Jm = s->J_eff[M], Js = s->J_eff[S];
-    const double ke = e->type == QB_ENV_KELVIN_VOIGT ? e->stiffness : 0.0;
-    const double de = e->type == QB_ENV_KELVIN_VOIGT ? e->damping : 0.0;
+    double ke, de;
     lin_raw r;
     int i;
-    s->fast = QBSIM_FAST_NONE;
+    (void)environment_linearity(e, &ke, &de); /* the wall's map coefficients */
+    s->fast = qbsim_fast_mode(p, s->run_flags);
     for (i = 0; i < 2; ++i) {
         s->fric_thr[i] = -HUGE_VAL; /* no friction on this side: always "saturated" */
         s->n_general[i] = 0;
     }
     s->fric_iden[0] = s->fric_iden[1] = s->fric_iden[2] = 0.0;
     s->op_var = 0.0;
-    if (p->integrator != QB_INTEGRATOR_RK4 || (s->run_flags & QBSIM_RUN_FORCE_GENERAL))
+    if (s->fast == QBSIM_FAST_NONE)
         return;
-    if (linear_side(p, M) && linear_side(p, S)) {
-        s->fast = QBSIM_FAST_LINEAR;
-    } else if (!p->accel.gravity && e->type != QB_ENV_HUNT_CROSSLEY &&
-               (s->fric_lin[M] || s->tau_c[M] == 0.0) && (s->fric_lin[S] || s->tau_c[S] == 0.0)) {
+    if (s->fast == QBSIM_FAST_LINEAR_SATURATED) {
         /* saturated-linear friction (sim_pwl.c): linear in every region */
         const double ts = p->ts, kh = p->op.stiffness, dh = p->op.damping;
         const double den = Jm - kh * ts * ts - (s->B[M] + dh) * ts;
-        s->fast = QBSIM_FAST_LINEAR_SATURATED;
         if (s->fric_lin[M])
             s->fric_thr[M] = (1.0 + 1e-9) * p->rotor[M].coulomb_velocity;
         s->fric_iden[0] = den > 0.0 ? 1.0 / den : 0.0;
-    } else if (!p->accel.gravity && e->type != QB_ENV_HUNT_CROSSLEY && !s->fric_lin[M] &&
-               !s->fric_lin[S]) {
+    } else if (s->fast == QBSIM_FAST_SATURATED_TANH) {
         /* linear but for the Coulomb term: the friction fast path (qbsim_integrate_rk4_fric) */
         const double ts = p->ts, kh = p->op.stiffness, dh = p->op.damping;
         const double den[3] = {Jm - kh * ts * ts - (s->B[M] + dh) * ts, Js - s->B[S] * h,
                                Js - ke * h * h - (s->B[S] + de) * h};
-        s->fast = QBSIM_FAST_SATURATED_TANH;
         for (i = 0; i < 2; ++i)
             if (s->tau_c[i] > 0.0)
                 s->fric_thr[i] = FRIC_SAT * p->rotor[i].coulomb_velocity;
         for (i = 0; i < 3; ++i) /* 0: no bound, that map is never taken with friction */
             s->fric_iden[i] = den[i] > 0.0 ? 1.0 / den[i] : 0.0;
-    } else {
-        return;
     }
     lin_raw_build(&r, -p->op.stiffness / Jm, -(s->B[M] + p->op.damping) / Jm, h, 0.0, s->acc_k,
                   s->acc_weights, 0.0, 0.0, 0.0);

@@ -17,9 +17,11 @@ ROOT = Path(__file__).resolve().parents[2]
 CSRC = ROOT / "csrc"
 
 
-def build_c(cc, sources, out: Path, extra=()):
-    """Compile C99 sources with the core's include path into an executable."""
-    cmd = [cc, "-std=c99", "-O2", "-Wall", "-Wextra", "-pedantic", "-Werror", f"-I{CSRC / 'include'}",
+def build_c(cc, sources, out: Path, extra=(), include_first=()):
+    """Compile C99 sources with the core's include path into an executable (the directories
+    of ``include_first`` searched before it: a test's replacement of one header)."""
+    cmd = [cc, "-std=c99", "-O2", "-Wall", "-Wextra", "-pedantic", "-Werror", *(f"-I{d}" for d in include_first),
+           f"-I{CSRC / 'include'}",
            *map(str, sources), "-o", str(out), *extra, "-lm"]  # fmt: skip
     res = subprocess.run(cmd, capture_output=True, text=True)
     assert res.returncode == 0, f"compile failed: {' '.join(cmd)}\n{res.stderr}"

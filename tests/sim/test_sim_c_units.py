@@ -179,7 +179,7 @@ def test_no_allocation_globals_or_io_in_core_sources(name):
     assert not re.search(r"\b(malloc|calloc|realloc|free|alloca)\s*\(", src), f"{name} allocates"
     assert not re.search(r"\b(printf|fprintf|puts|fopen|fwrite|getenv)\s*\(", src), f"{name} does I/O"
     # file-scope variables must be const (tables): no 'static <type> name' without const
-    for m in re.finditer(r"^static\s+(?!const|inline|void|int|double|uint64_t|st2|rk4_out|int64_t)\w+", src, flags=re.M):
+    for m in re.finditer(r"^static\s+(?!const|inline|void|int|double|uint64_t|st2|rk4_out|int64_t|lin_class)\w+", src, flags=re.M):
         pytest.fail(f"{name}: suspicious file-scope declaration {m.group(0)!r}")
     for m in re.finditer(r"^(?:static\s+)?(?:double|int|long|uint64_t)\s+\w+\s*(?:\[[^\]]*\])?\s*(?:=|;)", src, flags=re.M):
         pytest.fail(f"{name}: mutable global {m.group(0)!r}")

@@ -22,7 +22,10 @@
 
 #include <math.h>
 
-enum { QB_ENV_NONE = 0, QB_ENV_KELVIN_VOIGT = 1, QB_ENV_HUNT_CROSSLEY = 2 };
+/* QB_ENV_N_TYPES counts the kinds (a new kind goes before it).  The simulator's fast paths
+ * take only the kinds listed in their allowlist (sim_linear.c qbsim_fast_mode): a new kind
+ * runs the general integrators until it is listed there. */
+enum { QB_ENV_NONE = 0, QB_ENV_KELVIN_VOIGT = 1, QB_ENV_HUNT_CROSSLEY = 2, QB_ENV_N_TYPES };
 
 typedef struct {
     int type;         /* QB_ENV_* */
