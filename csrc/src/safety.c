@@ -56,106 +56,22 @@ void qb_safety_reset(qb_safety *blk)
     blk->rate_limited_samples = 0;
 }
 
-static void latch(qb_safety *blk, int fault, int index, double value)
-{
-    blk->fault = fault;
-    blk->fault_index = index;
-    blk->fault_value = value;
-    blk->fault_sample = blk->sample; /* the sample being processed: qb_safety_limit counts it */
-}
-
+/* The per-sample functions are the header's inline forms (one implementation, also inlined
+ * by every exported module), called with the block's bound configuration. */
 int qb_safety_check_sensors(qb_safety *blk, const double *z)
 {
-    const qb_safety_config *cfg = blk->cfg;
-    int i;
-
-    if (blk->fault != QB_FAULT_NONE)
-        return blk->fault;
-    for (i = 0; i < cfg->n_sensors; ++i) {
-        const double zi = z[i];
-        if (!isfinite(zi)) {
-            latch(blk, QB_FAULT_SENSOR_NONFINITE, i, zi);
-            return blk->fault;
-        }
-        /* fabs(zi) is finite here, so "<= +INFINITY" always holds: the check is off */
-        if (!(fabs(zi) <= cfg->sensor_abs_max[i])) {
-            latch(blk, QB_FAULT_SENSOR_RANGE, i, zi);
-            return blk->fault;
-        }
-        if (blk->have_prev_z) {
-            /* may overflow to +-inf for two huge values of opposite sign: then it is
-             * refused by a finite bound and accepted by +INFINITY, as it should */
-            const double step = zi - blk->prev_z[i];
-            if (!(fabs(step) <= cfg->sensor_step_max[i])) {
-                latch(blk, QB_FAULT_SENSOR_STEP, i, step);
-                return blk->fault;
-            }
-        }
-    }
-    /* every sensor passed: only now does the sample become the reference of the next */
-    for (i = 0; i < cfg->n_sensors; ++i)
-        blk->prev_z[i] = z[i];
-    blk->have_prev_z = 1;
-    return QB_FAULT_NONE;
+    return qb_safety_check_sensors_inline(blk, blk->cfg, z);
 }
 
 unsigned qb_safety_limit(qb_safety *blk, const double *v, double *u)
 {
-    const qb_safety_config *cfg = blk->cfg;
-    const int n = cfg->n_act;
-    unsigned status = 0u;
-    int j;
-
-    /* every v_j is checked before any u_j is written: v and u may be the same array */
-    if (blk->fault == QB_FAULT_NONE)
-        for (j = 0; j < n; ++j)
-            if (!isfinite(v[j])) {
-                latch(blk, QB_FAULT_COMMAND_NONFINITE, j, v[j]);
-                break;
-            }
-    if (blk->fault != QB_FAULT_NONE) {
-        for (j = 0; j < n; ++j) {
-            u[j] = 0.0; /* exactly zero, no ramp down: the drive's safe state */
-            blk->prev_u[j] = 0.0;
-        }
-        ++blk->sample;
-        return QB_SAFETY_FAULT;
-    }
-    for (j = 0; j < n; ++j) {
-        const double tmax = cfg->tau_max[j];
-        const double dmax = cfg->tau_rate_max[j] * cfg->ts; /* +inf: no rate limit */
-        const double prev = blk->prev_u[j];
-        double uj = v[j];
-        if (uj > tmax) {
-            uj = tmax;
-            status |= QB_SAFETY_SATURATED;
-        } else if (uj < -tmax) {
-            uj = -tmax;
-            status |= QB_SAFETY_SATURATED;
-        }
-        /* prev and uj both lie in [-tmax, tmax], so prev +- dmax stays in it too */
-        if (uj - prev > dmax) {
-            uj = prev + dmax;
-            status |= QB_SAFETY_RATE_LIMITED;
-        } else if (prev - uj > dmax) {
-            uj = prev - dmax;
-            status |= QB_SAFETY_RATE_LIMITED;
-        }
-        u[j] = uj;
-        blk->prev_u[j] = uj;
-    }
-    if (status & QB_SAFETY_SATURATED)
-        ++blk->saturated_samples;
-    if (status & QB_SAFETY_RATE_LIMITED)
-        ++blk->rate_limited_samples;
-    ++blk->sample;
-    return status;
+    return qb_safety_limit_inline(blk, blk->cfg, v, u);
 }
 
 void qb_safety_trip(qb_safety *blk, double value)
 {
     if (blk->fault == QB_FAULT_NONE)
-        latch(blk, QB_FAULT_EXTERNAL, -1, value);
+        qb_safety_latch(blk, QB_FAULT_EXTERNAL, -1, value);
 }
 
 const char *qb_safety_fault_name(int fault)

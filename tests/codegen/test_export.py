@@ -97,7 +97,7 @@ def test_compiles_strict_and_matches_dlsim(tmp_path, preset, float32):
     names = {f.relative_to(out).as_posix() for f in files}
     prefix = default_name(d)
     assert {f"{prefix}.h", f"{prefix}.c", "main.c", "Makefile"} <= names
-    assert ("qbilateral/ss.c" in names) is (not float32)  # float has its own loop
+    assert "qbilateral/safety.c" in names and "qbilateral/ss.c" not in names  # the loop is in PREFIX.c
     exe = compile_c(_sources(files), tmp_path / "example", ["-O2", *STRICT], cwd=out)
     Y = recorded_inputs(d)
     r = run(exe, write_inputs(tmp_path / "y.txt", Y))
@@ -321,7 +321,7 @@ def test_float32_api_uses_float(tmp_path):
     src = (out / "qb_2ch_miso.c").read_text()
     # the controller is all float; double appears only at the safety block's boundary
     assert "static const double" not in src and "static const float qb_2ch_miso_A[" in src
-    assert "double" not in src.split("qb_2ch_miso_ss_step(")[1].split("\n}\n")[0]
+    assert "double" not in src.split("qb_2ch_miso_controller(")[1].split("\n}\n")[0]
 
 
 def test_export_is_deterministic_and_copies_the_core(tmp_path):

@@ -448,7 +448,7 @@ def test_stdio_would_not_compile(tmp_path):
             f.write_text(f.read_text().replace("stdio_ctl", "stdio").replace("STDIO_CTL", "STDIO"))
     (tmp_path / "e" / "stdio_ctl.h").rename(tmp_path / "e" / "stdio.h")
     (tmp_path / "e" / "stdio_ctl.c").rename(tmp_path / "e" / "stdio.c")
-    srcs = [tmp_path / "e" / p for p in ("main.c", "stdio.c", "qbilateral/ss.c", "qbilateral/safety.c")]
+    srcs = [tmp_path / "e" / p for p in ("main.c", "stdio.c", "qbilateral/safety.c")]
     cmd = [CC, *STRICT, "-I", str(tmp_path / "e"), "-o", str(tmp_path / "ex"), *map(str, srcs)]
     assert subprocess.run(cmd, capture_output=True).returncode != 0
 
@@ -461,7 +461,7 @@ def _snapshot(path):
     return {p.relative_to(path).as_posix(): p.read_bytes() for p in sorted(path.rglob("*")) if p.is_file()}
 
 
-@pytest.mark.parametrize("fail_after", [1, 4, 7])
+@pytest.mark.parametrize("fail_after", [1, 3, 5])  # 6 files: 5 fails the last one
 def test_a_failure_midway_leaves_the_target_as_it_was(tmp_path, monkeypatch, fail_after):
     d = preset_design("2ch-miso")
     out = tmp_path / "out"

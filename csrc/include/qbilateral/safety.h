@@ -40,9 +40,19 @@
  * Memory: the configuration is const data owned by the caller (it may live in flash); the
  * instance is caller-owned plain data of fixed size.  Nothing here allocates, keeps globals
  * or does I/O.  All functions are O(n_sensors + n_act).
+ *
+ * Inline forms: the two per-sample functions are implemented once, as the static inline
+ * qb_safety_check_sensors_inline and qb_safety_limit_inline at the end of this header;
+ * safety.c's qb_safety_check_sensors and qb_safety_limit are those calls with
+ * cfg = blk->cfg.  A caller that wants the checks in its own translation unit (every
+ * exported controller module) calls the inline forms with the address of its own static
+ * const configuration: the compiler then sees the counts and the limits as constants, and
+ * the controller's step becomes one function without calls.  Same code, same results.
  */
 #ifndef QBILATERAL_SAFETY_H
 #define QBILATERAL_SAFETY_H
+
+#include <math.h> /* isfinite, fabs: used by the inline forms */
 
 #ifdef __cplusplus
 extern "C" {
@@ -127,6 +137,112 @@ void qb_safety_trip(qb_safety *blk, double value);
 
 /** A short constant name of a fault code ("sensor_nonfinite", ...; "none"; "unknown"). */
 const char *qb_safety_fault_name(int fault);
+
+/* ---------------------------------------------------------------------------------------
+ * Inline forms: the implementation of qb_safety_check_sensors and qb_safety_limit.
+ * cfg must be the configuration the block is bound to (blk->cfg); it is a parameter of its
+ * own so that a caller passing the address of a static const configuration lets the
+ * compiler read the counts and limits at compile time (a load through blk->cfg it could
+ * not fold).  Neither function calls anything but isfinite/fabs (compiler builtins).
+ */
+
+/** Record a fault (reason, index, value) at the sample being processed. */
+static inline void qb_safety_latch(qb_safety *blk, int fault, int index, double value)
+{
+    blk->fault = fault;
+    blk->fault_index = index;
+    blk->fault_value = value;
+    blk->fault_sample = blk->sample; /* the sample being processed: qb_safety_limit counts it */
+}
+
+/** qb_safety_check_sensors with the bound configuration given (cfg == blk->cfg). */
+static inline int qb_safety_check_sensors_inline(qb_safety *blk, const qb_safety_config *cfg, const double *z)
+{
+    int i;
+
+    if (blk->fault != QB_FAULT_NONE)
+        return blk->fault;
+    for (i = 0; i < cfg->n_sensors; ++i) {
+        const double zi = z[i];
+        if (!isfinite(zi)) {
+            qb_safety_latch(blk, QB_FAULT_SENSOR_NONFINITE, i, zi);
+            return blk->fault;
+        }
+        /* fabs(zi) is finite here, so "<= +INFINITY" always holds: the check is off */
+        if (!(fabs(zi) <= cfg->sensor_abs_max[i])) {
+            qb_safety_latch(blk, QB_FAULT_SENSOR_RANGE, i, zi);
+            return blk->fault;
+        }
+        if (blk->have_prev_z) {
+            /* may overflow to +-inf for two huge values of opposite sign: then it is
+             * refused by a finite bound and accepted by +INFINITY, as it should */
+            const double step = zi - blk->prev_z[i];
+            if (!(fabs(step) <= cfg->sensor_step_max[i])) {
+                qb_safety_latch(blk, QB_FAULT_SENSOR_STEP, i, step);
+                return blk->fault;
+            }
+        }
+    }
+    /* every sensor passed: only now does the sample become the reference of the next */
+    for (i = 0; i < cfg->n_sensors; ++i)
+        blk->prev_z[i] = z[i];
+    blk->have_prev_z = 1;
+    return QB_FAULT_NONE;
+}
+
+/** qb_safety_limit with the bound configuration given (cfg == blk->cfg); v and u may be the
+ *  same array. */
+static inline unsigned qb_safety_limit_inline(qb_safety *blk, const qb_safety_config *cfg, const double *v, double *u)
+{
+    const int n = cfg->n_act;
+    unsigned status = 0u;
+    int j;
+
+    /* every v_j is checked before any u_j is written: v and u may be the same array */
+    if (blk->fault == QB_FAULT_NONE)
+        for (j = 0; j < n; ++j)
+            if (!isfinite(v[j])) {
+                qb_safety_latch(blk, QB_FAULT_COMMAND_NONFINITE, j, v[j]);
+                break;
+            }
+    if (blk->fault != QB_FAULT_NONE) {
+        for (j = 0; j < n; ++j) {
+            u[j] = 0.0; /* exactly zero, no ramp down: the drive's safe state */
+            blk->prev_u[j] = 0.0;
+        }
+        ++blk->sample;
+        return QB_SAFETY_FAULT;
+    }
+    for (j = 0; j < n; ++j) {
+        const double tmax = cfg->tau_max[j];
+        const double dmax = cfg->tau_rate_max[j] * cfg->ts; /* +inf: no rate limit */
+        const double prev = blk->prev_u[j];
+        double uj = v[j];
+        if (uj > tmax) {
+            uj = tmax;
+            status |= QB_SAFETY_SATURATED;
+        } else if (uj < -tmax) {
+            uj = -tmax;
+            status |= QB_SAFETY_SATURATED;
+        }
+        /* prev and uj both lie in [-tmax, tmax], so prev +- dmax stays in it too */
+        if (uj - prev > dmax) {
+            uj = prev + dmax;
+            status |= QB_SAFETY_RATE_LIMITED;
+        } else if (prev - uj > dmax) {
+            uj = prev - dmax;
+            status |= QB_SAFETY_RATE_LIMITED;
+        }
+        u[j] = uj;
+        blk->prev_u[j] = uj;
+    }
+    if (status & QB_SAFETY_SATURATED)
+        ++blk->saturated_samples;
+    if (status & QB_SAFETY_RATE_LIMITED)
+        ++blk->rate_limited_samples;
+    ++blk->sample;
+    return status;
+}
 
 #ifdef __cplusplus
 }

@@ -10,7 +10,6 @@ discretized controller of a :class:`~qbilateral.design.ControllerDesign` without
                                  data, and the init / step / reset functions
 ``qbilateral/safety.h``, ``.c``  the core's safety block (sensor checks, torque clamp and rate
                                  limit, latched fault), copied verbatim
-``qbilateral/ss.h``, ``.c``      the core's state-space block (double only), copied verbatim
 ``main.c``                       an example program: samples on stdin, torques on stdout
 ``Makefile``                     builds the example with ``cc -std=c99``
 ===============================  ==============================================================
@@ -18,7 +17,7 @@ discretized controller of a :class:`~qbilateral.design.ControllerDesign` without
 The generated API (``PREFIX`` defaults to ``qb_<preset>``, ``-`` replaced by ``_``; ``T`` is
 ``double``, or ``float`` with ``float32=True``)::
 
-    typedef struct { T work[2 * N_STATES]; qb_safety safety; } PREFIX_state;  /* plain data */
+    typedef struct { T work[N_STATES]; qb_safety safety; } PREFIX_state;  /* plain data: x */
     void PREFIX_init(PREFIX_state *s);                     /* x = 0, safety block reset */
     unsigned PREFIX_step(PREFIX_state *s, const T *y, T *u);  /* returns QB_SAFETY_* bits */
     void PREFIX_reset(PREFIX_state *s);                    /* clear a fault, x = 0 */
@@ -37,11 +36,16 @@ check latches a fault: ``u = 0`` exactly from that sample on, the controller sta
 advanced with the bad sample, until ``PREFIX_reset``.  The limits are set at export time
 (keyword arguments of :func:`export_c`, defaults below) and printed in the header.
 
-Double precision runs the core's :c:func:`qb_ss_step` (the same C code as the package's
-``libqbcore``); single precision (``float32=True``) has its own loop in ``PREFIX.c``, in
-the same order of operations, because the core block is double only.  The safety block is
-double in both: a float export converts ``y`` and ``u`` at its boundary (exactly for ``y``;
-its ``tau_max`` is rounded down to a float so that the float ``u`` never exceeds it).
+The step is one function, for speed (``benchmarks/export_step_ns.py``: within 1.5x of a
+hand-written step with the same checks): ``PREFIX.c`` holds the controller loop with the
+sizes as constants (the compiler unrolls it; each sum in the order of the core's
+:c:func:`qb_ss_step`, so a double export computes what the core block computes, bit for bit),
+and the checks are the safety block's own code, the static inline forms of
+``qbilateral/safety.h`` called with the module's const configuration (safety.c's functions
+are the same inline forms: there is one implementation of the checks).  The safety block
+is double in both precisions: a float export converts ``y`` and ``u`` at its boundary
+(exactly for ``y``; its ``tau_max`` is rounded down to a float so that the float ``u`` never
+exceeds it).
 
 Coefficients are printed with ``%.17g`` (double) or ``%.9g`` (float): both round-trip
 exactly to the binary values of the design.  The output is deterministic (no date).  The
@@ -76,10 +80,9 @@ __all__ = [
 
 #: Core files the export ships, relative to the core's root (``csrc/`` in a checkout,
 #: ``qbilateral/_native/`` when installed).  They are written to the output directory under
-#: the same relative path after ``include/`` or ``src/`` is replaced by ``qbilateral/``.  The
-#: state-space block (``ss``) is used by double-precision exports only; the safety block by all.
-RUNTIME_FILES = ("include/qbilateral/ss.h", "src/ss.c", "include/qbilateral/safety.h", "src/safety.c")
-_DOUBLE_ONLY = frozenset({"include/qbilateral/ss.h", "src/ss.c"})
+#: the same relative path after ``include/`` or ``src/`` is replaced by ``qbilateral/``: the
+#: safety block (its header holds the inline checks the step uses; safety.c init/reset/trip).
+RUNTIME_FILES = ("include/qbilateral/safety.h", "src/safety.c")
 
 _MAX_NAME_LEN = 64
 
@@ -87,11 +90,13 @@ _MAX_NAME_LEN = 64
 _RUNTIME_SYMBOLS = frozenset(
     {"qb_ss", "qb_ss_init", "qb_ss_reset", "qb_ss_step", "qb_ss_process", "QB_SS_STATE_LEN", "QB_OK", "QB_EINVAL",
      "QBILATERAL_SS_H", "QBILATERAL_SAFETY_H", "qb_safety", "qb_safety_config", "qb_safety_init", "qb_safety_reset",
-     "qb_safety_check_sensors", "qb_safety_limit", "qb_safety_trip", "qb_safety_fault_name"}
+     "qb_safety_check_sensors", "qb_safety_limit", "qb_safety_trip", "qb_safety_fault_name",
+     "qb_safety_latch", "qb_safety_check_sensors_inline", "qb_safety_limit_inline"}
 )  # fmt: skip
 #: Name spaces of the runtime (lower-cased prefixes): refused, also for names it may add later.
 _RUNTIME_NAMESPACES = ("qb_ss", "qb_safety", "qb_fault", "qbilateral_")
-#: Stems of the runtime's files (qbilateral/ss.h, qbilateral/safety.h) and of the example's.
+#: Stems of the runtime's files (qbilateral/safety.h; ss: the core's block, kept reserved) and
+#: of the example's.
 _RUNTIME_STEMS = frozenset({"ss", "safety", "main", "qbilateral"})
 
 #: Standard headers (C99/C11 and POSIX ones a target is likely to include): a prefix
@@ -182,7 +187,7 @@ def check_name(name: object) -> str:
         raise ParameterError("name", name, "a C identifier that is not reserved (no leading __ or _ + capital)")
     low = name.lower()
     if low in _RUNTIME_STEMS:
-        raise ParameterError("name", name, "a C identifier other than main, ss, safety, qbilateral (the export's own files)")
+        raise ParameterError("name", name, "a C identifier other than main, ss, safety, qbilateral (the export's and the core's files)")
     if low in _STD_HEADERS:
         raise ParameterError("name", name, f"a C identifier that is not a standard header's name ({low}.h)")
     clash = sorted(_symbols(name) & _RUNTIME_SYMBOLS)
@@ -197,8 +202,8 @@ def check_name(name: object) -> str:
 
 def _symbols(prefix: str) -> set:
     """Every identifier the generated module defines for ``prefix``."""
-    low = [f"{prefix}_{s}" for s in ("state", "init", "step", "reset", "safety", "safety_cfg", "bind", "ss_step",
-                                      "work_len_check", "n_in_check", "A", "B", "C", "D", "example")]  # fmt: skip
+    low = [f"{prefix}_{s}" for s in ("state", "init", "step", "reset", "safety", "safety_cfg", "controller",
+                                      "n_in_check", "A", "B", "C", "D", "example")]  # fmt: skip
     up = [f"{prefix.upper()}_{s}" for s in ("H", "N_IN", "N_OUT", "N_STATES", "TS", "WORK_LEN")]
     return set(low + up)
 
@@ -342,7 +347,7 @@ def _header(prefix: str, design, dims: tuple, ts: float, ctype: str, lim: dict) 
             f"#define {P}_N_IN {m}      /* y: measured signals, order above */",
             f"#define {P}_N_OUT {p}     /* u: [tau_m, tau_s] in N m, u = -C y applied */",
             f"#define {P}_N_STATES {n}",
-            f"#define {P}_WORK_LEN {2 * n}  /* state x (first N_STATES) + scratch for x[k+1] */",
+            f"#define {P}_WORK_LEN {n}  /* the controller state x */",
             f"#define {P}_TS {ts!r}   /* sample time the coefficients were made for [s] */",
             "",
             "typedef struct {",
@@ -401,16 +406,100 @@ def _safety_config(prefix: str, lim: dict, ts: float) -> str:
     )
 
 
-def _init_reset(prefix: str, zero_state: str) -> str:
-    """init, reset and the safety accessor, common to both precisions."""
+def _step(prefix: str, float32: bool) -> str:
+    """The controller and init/step/reset/safety of the module, for either precision.
+
+    The step is one function: the controller loop has the sizes as constants, and the safety
+    checks are the inline forms of the core's safety block (qbilateral/safety.h) called with
+    the module's static const configuration, so the compiler unrolls and folds them into it.
+    """
+    P, cfg = prefix.upper(), f"&{prefix}_safety_cfg"
+    T, zero = ("float", "0.0f") if float32 else ("double", "0.0")
+    if float32:  # the safety block works in double: float -> double is exact
+        step_body = f"""\
+    float yk[{P}_N_IN], vk[{P}_N_OUT];
+    double z[{P}_N_IN], v[{P}_N_OUT], w[{P}_N_OUT];
+    unsigned status;
+    int i;
+
+    for (i = 0; i < {P}_N_IN; ++i) {{
+        yk[i] = y[i];
+        z[i] = (double)yk[i];
+    }}
+    s->safety.cfg = {cfg}; /* a copied or restored state stays valid */
+    if (qb_safety_check_sensors_inline(&s->safety, {cfg}, z) == QB_FAULT_NONE) {{
+        {prefix}_controller(s->work, yk, vk);
+        for (i = 0; i < {P}_N_OUT; ++i)
+            v[i] = (double)vk[i];
+    }} else {{
+        /* a bad sample (or an earlier fault): the controller is not stepped with it; the
+           latched block writes u = 0 whatever v is */
+        for (i = 0; i < {P}_N_OUT; ++i)
+            v[i] = 0.0;
+    }}
+    /* TAU_MAX is a float, so the limited double converts back to a float of at most TAU_MAX */
+    status = qb_safety_limit_inline(&s->safety, {cfg}, v, w);
+    for (i = 0; i < {P}_N_OUT; ++i)
+        u[i] = (float)w[i];
+    return status;"""
+    else:
+        step_body = f"""\
+    double z[{P}_N_IN], v[{P}_N_OUT];
+    int i;
+
+    for (i = 0; i < {P}_N_IN; ++i)
+        z[i] = y[i];
+    s->safety.cfg = {cfg}; /* a copied or restored state stays valid */
+    if (qb_safety_check_sensors_inline(&s->safety, {cfg}, z) == QB_FAULT_NONE) {{
+        {prefix}_controller(s->work, z, v);
+    }} else {{
+        /* a bad sample (or an earlier fault): the controller is not stepped with it; the
+           latched block writes u = 0 whatever v is */
+        for (i = 0; i < {P}_N_OUT; ++i)
+            v[i] = 0.0;
+    }}
+    return qb_safety_limit_inline(&s->safety, {cfg}, v, u);"""
     return f"""\
+/* One sample of the controller: v = Cu x + Du y, then x := A x + B y.  Every sum runs column
+   by column from 0 (C x then D y; A x then B y), the order of the core's qb_ss_step.  The
+   sizes are constants, so the compiler unrolls the loops; x[k+1] is built in a local array
+   (registers) and replaces x when every row is done.  restrict: x is the state, y and v are
+   the step's local arrays, so none overlaps another or the coefficients. */
+static void {prefix}_controller({T} *restrict x, const {T} *restrict y, {T} *restrict v)
+{{
+    {T} x_next[{P}_N_STATES];
+    int i, j;
+
+    for (i = 0; i < {P}_N_OUT; ++i) {{
+        {T} acc = {zero};
+        for (j = 0; j < {P}_N_STATES; ++j)
+            acc += {prefix}_C[i * {P}_N_STATES + j] * x[j];
+        for (j = 0; j < {P}_N_IN; ++j)
+            acc += {prefix}_D[i * {P}_N_IN + j] * y[j];
+        v[i] = acc;
+    }}
+    for (i = 0; i < {P}_N_STATES; ++i) {{
+        {T} acc = {zero};
+        for (j = 0; j < {P}_N_STATES; ++j)
+            acc += {prefix}_A[i * {P}_N_STATES + j] * x[j];
+        for (j = 0; j < {P}_N_IN; ++j)
+            acc += {prefix}_B[i * {P}_N_IN + j] * y[j];
+        x_next[i] = acc;
+    }}
+    for (i = 0; i < {P}_N_STATES; ++i)
+        x[i] = x_next[i];
+}}
+
 void {prefix}_init({prefix}_state *s)
 {{
-{zero_state}
-    if (qb_safety_init(&s->safety, &{prefix}_safety_cfg) != 0) {{
+    int i;
+
+    for (i = 0; i < {P}_WORK_LEN; ++i)
+        s->work[i] = {zero};
+    if (qb_safety_init(&s->safety, {cfg}) != 0) {{
         /* cannot happen (the limits were checked at export time); fail safe all the same:
            a tripped block outputs u = 0 */
-        s->safety.cfg = &{prefix}_safety_cfg;
+        s->safety.cfg = {cfg};
         qb_safety_reset(&s->safety);
         qb_safety_trip(&s->safety, -1.0);
     }}
@@ -425,112 +514,14 @@ const qb_safety *{prefix}_safety(const {prefix}_state *s)
 {{
     return &s->safety;
 }}
-"""
 
-
-def _step_double(prefix: str) -> str:
-    """init/step/reset for double: bind a stack descriptor to the const data and the state."""
-    P = prefix.upper()
-    zero = f"    qb_ss blk;\n    {prefix}_bind(&blk, s);\n    qb_ss_reset(&blk);"
-    return f"""\
-/* The state struct must hold what the core block expects (checked at compile time). */
-typedef char {prefix}_work_len_check[({P}_WORK_LEN == QB_SS_STATE_LEN({P}_N_STATES)) ? 1 : -1];
-
-/* A core block descriptor for this controller, on the caller's stack, over s's storage:
-   the state struct itself stays free of pointers to its own storage. */
-static void {prefix}_bind(qb_ss *blk, {prefix}_state *s)
+/* The checks are the safety block's inline forms (qbilateral/safety.h, the code of its
+   qb_safety_check_sensors / qb_safety_limit) given this module's configuration as a
+   constant: the step is one function without calls.  y is read once, before u is written,
+   so y and u may share a buffer. */
+unsigned {prefix}_step({prefix}_state *s, const {T} *y, {T} *u)
 {{
-    blk->n_states = {P}_N_STATES;
-    blk->n_in = {P}_N_IN;
-    blk->n_out = {P}_N_OUT;
-    blk->A = {prefix}_A;
-    blk->B = {prefix}_B;
-    blk->C = {prefix}_C;
-    blk->D = {prefix}_D;
-    blk->state = s->work;
-}}
-
-{_init_reset(prefix, zero)}
-unsigned {prefix}_step({prefix}_state *s, const double *y, double *u)
-{{
-    double v[{P}_N_OUT];
-    int j;
-
-    s->safety.cfg = &{prefix}_safety_cfg; /* a copied or restored state stays valid */
-    if (qb_safety_check_sensors(&s->safety, y) == QB_FAULT_NONE) {{
-        qb_ss blk;
-        {prefix}_bind(&blk, s);
-        qb_ss_step(&blk, y, v);
-    }} else {{
-        /* a bad sample (or an earlier fault): the controller is not stepped with it; the
-           latched block writes u = 0 whatever v is */
-        for (j = 0; j < {P}_N_OUT; ++j)
-            v[j] = 0.0;
-    }}
-    return qb_safety_limit(&s->safety, v, u);
-}}
-"""
-
-
-def _step_float(prefix: str) -> str:
-    """init/step/reset for float: the core's loop (qbilateral/ss.c), same order of operations;
-    the safety block (double) sees the float signals converted exactly."""
-    P = prefix.upper()
-    zero = f"    int i;\n    for (i = 0; i < {P}_WORK_LEN; ++i)\n        s->work[i] = 0.0f;"
-    return f"""\
-/* Same order of operations as qb_ss_step (qbilateral/ss.c), in single precision. */
-static void {prefix}_ss_step({prefix}_state *s, const float *y, float *v)
-{{
-    float *x = s->work;
-    float *x_next = s->work + {P}_N_STATES; /* x stays intact until every row is done */
-    int i, j;
-
-    for (i = 0; i < {P}_N_OUT; ++i) {{
-        float acc = 0.0f;
-        for (j = 0; j < {P}_N_STATES; ++j)
-            acc += {prefix}_C[i * {P}_N_STATES + j] * x[j];
-        for (j = 0; j < {P}_N_IN; ++j)
-            acc += {prefix}_D[i * {P}_N_IN + j] * y[j];
-        v[i] = acc;
-    }}
-    for (i = 0; i < {P}_N_STATES; ++i) {{
-        float acc = 0.0f;
-        for (j = 0; j < {P}_N_STATES; ++j)
-            acc += {prefix}_A[i * {P}_N_STATES + j] * x[j];
-        for (j = 0; j < {P}_N_IN; ++j)
-            acc += {prefix}_B[i * {P}_N_IN + j] * y[j];
-        x_next[i] = acc;
-    }}
-    for (i = 0; i < {P}_N_STATES; ++i)
-        x[i] = x_next[i];
-}}
-
-{_init_reset(prefix, zero)}
-unsigned {prefix}_step({prefix}_state *s, const float *y, float *u)
-{{
-    /* the safety block works in double: float -> double is exact, and its TAU_MAX is a
-       float, so the double u converts back to a float of at most TAU_MAX */
-    double z[{P}_N_IN], v[{P}_N_OUT], w[{P}_N_OUT];
-    float vf[{P}_N_OUT];
-    unsigned status;
-    int i;
-
-    for (i = 0; i < {P}_N_IN; ++i)
-        z[i] = (double)y[i];
-    s->safety.cfg = &{prefix}_safety_cfg; /* a copied or restored state stays valid */
-    if (qb_safety_check_sensors(&s->safety, z) == QB_FAULT_NONE) {{
-        {prefix}_ss_step(s, y, vf);
-        for (i = 0; i < {P}_N_OUT; ++i)
-            v[i] = (double)vf[i];
-    }} else {{
-        /* a bad sample (or an earlier fault): the controller is not stepped with it */
-        for (i = 0; i < {P}_N_OUT; ++i)
-            v[i] = 0.0;
-    }}
-    status = qb_safety_limit(&s->safety, v, w);
-    for (i = 0; i < {P}_N_OUT; ++i)
-        u[i] = (float)w[i];
-    return status;
+{step_body}
 }}
 """
 
@@ -538,15 +529,12 @@ unsigned {prefix}_step({prefix}_state *s, const float *y, float *u)
 def _source(prefix: str, mats: dict, float32: bool, lim: dict, ts: float) -> str:
     ctype = "float" if float32 else "double"
     includes = [f'#include "{prefix}.h"', "", "#include <math.h> /* INFINITY */"]
-    if not float32:
-        includes.insert(1, '#include "qbilateral/ss.h"')
     arrays = [_array(prefix, k, mats[k], ctype, float32) for k in ("A", "B", "C", "D")]
-    body = _step_float(prefix) if float32 else _step_double(prefix)
     head = (
         f"/* {prefix}.c -- generated by qbilateral; coefficients, safety limits and step function, see {prefix}.h.\n"
         f" * C and D below are already negated (u = -C y). */"
     )
-    return "\n\n".join([head, "\n".join(includes), *arrays, _safety_config(prefix, lim, ts), body])
+    return "\n\n".join([head, "\n".join(includes), *arrays, _safety_config(prefix, lim, ts), _step(prefix, float32)])
 
 
 def _c_string(text: str) -> str:
@@ -714,7 +702,7 @@ def export_c(
     -------
     list of pathlib.Path
         The written files: ``PREFIX.h``, ``PREFIX.c``, the runtime files (under
-        ``qbilateral/``: ``ss`` for double only, ``safety`` always), ``main.c``, ``Makefile``.
+        ``qbilateral/``: ``safety.h``, ``safety.c``), ``main.c``, ``Makefile``.
 
     Raises
     ------
@@ -735,8 +723,7 @@ def export_c(
     out = check_output_dir(out_dir, "out")
 
     root = runtime_dir()
-    runtime = [(Path("qbilateral") / Path(f).name, (root / f).read_text(encoding="utf-8"))
-               for f in RUNTIME_FILES if not (float32 and f in _DOUBLE_ONLY)]  # fmt: skip
+    runtime = [(Path("qbilateral") / Path(f).name, (root / f).read_text(encoding="utf-8")) for f in RUNTIME_FILES]
     sources = ["main.c", f"{prefix}.c"] + [rel.as_posix() for rel, _ in runtime if rel.suffix == ".c"]
     headers = [f"{prefix}.h"] + [rel.as_posix() for rel, _ in runtime if rel.suffix == ".h"]
     texts = [
