@@ -4,7 +4,8 @@ of a hand-written step of the same state space with the same checks).
 * The step is one function: the module's object file calls nothing of the safety block's
   per-sample functions or of the core's generic state-space block (its only external
   references are qb_safety_init / _reset / _trip, used by init and reset), and on x86-64
-  the disassembled ``PREFIX_step`` has no call instruction at all.
+  the disassembled ``PREFIX_step`` calls nothing (a compiler's memcpy/memset aside), not
+  even a static function of its own file (a negative control at -O0 sees those calls).
 * A double export computes what the core's block computes (``qb_ss_step``, what
   ``qbilateral-rt`` runs) bit for bit: same sums in the same order.
 * Timed by ``benchmarks/export_step_ns.py``'s own measurement (the exported step and the
@@ -47,6 +48,24 @@ def _module_object(tmp_path, preset, float32):
     return d, compile_c([src], tmp_path / "m.o", ["-c", "-O2", *STRICT], cwd=tmp_path / "e")
 
 
+def _called_from(obj, function) -> set:
+    """The symbols ``function`` of the x86-64 object ``obj`` calls or tail-calls (objdump -dr)."""
+    asm = subprocess.run(["objdump", "-dr", "--no-show-raw-insn", str(obj)], capture_output=True, text=True, check=True).stdout
+    body = re.search(rf"<{function}>:\n(.*?)(?:\n\n|\Z)", asm, re.S)
+    assert body, f"{function} not found in the disassembly"
+    lines = body.group(1).splitlines()
+    targets = set()
+    for k, ln in enumerate(lines):
+        if re.search(r"R_X86_64_PLT32\s", ln):  # a call or tail call to a symbol the linker resolves
+            targets.add(re.search(r"R_X86_64_PLT32\s+([A-Za-z_.][\w.]*)", ln).group(1))
+        elif re.search(r"\scallq?\s", ln) and not (k + 1 < len(lines) and "R_X86_64" in lines[k + 1]):
+            targets.add(re.search(r"<([^>+]+)", ln).group(1))  # resolved by the assembler: a static function
+    return targets
+
+
+_X86 = platform.machine() in ("x86_64", "AMD64") and shutil.which("objdump") is not None
+
+
 @pytest.mark.skipif(not shutil.which("nm"), reason="nm not on PATH")
 @pytest.mark.parametrize("float32", PRECISIONS)
 @pytest.mark.parametrize("preset", PRESETS)
@@ -55,15 +74,21 @@ def test_the_step_is_one_function(tmp_path, preset, float32):
     nm = subprocess.run(["nm", str(obj)], capture_output=True, text=True, check=True).stdout
     undefined = {ln.split()[-1] for ln in nm.splitlines() if ln.split()[-2] == "U"}
     assert undefined <= _INIT_CALLS | {"memcpy", "memset"}, f"the module calls {sorted(undefined - _INIT_CALLS)}"
-    if platform.machine() not in ("x86_64", "AMD64") or not shutil.which("objdump"):
-        return
-    step = f"{default_name(d)}_step"
-    # -r: relocations; a call or tail call out of an object is a PLT32 relocation
-    asm = subprocess.run(["objdump", "-dr", "--no-show-raw-insn", str(obj)], capture_output=True, text=True, check=True).stdout
-    body = re.search(rf"<{step}>:\n(.*?)(?:\n\n|\Z)", asm, re.S)
-    assert body, f"{step} not found in the disassembly"
-    calls = [ln.strip() for ln in body.group(1).splitlines() if re.search(r"\scallq?\s|R_X86_64_PLT32", ln)]
-    assert not calls, f"{step} calls out: {calls[:3]}"
+    if _X86:
+        step = f"{default_name(d)}_step"
+        calls = _called_from(obj, step)
+        assert calls <= {"memcpy", "memset", "memmove"}, f"{step} calls {sorted(calls)}"
+
+
+@pytest.mark.skipif(not _X86, reason="the disassembly check reads x86-64 objdump output")
+def test_the_call_check_sees_calls(tmp_path):
+    """Negative control: at -O0 nothing is inlined, and the check above does see the step call
+    the controller and the safety block's inline forms."""
+    d = preset_design("2ch-miso")
+    files = export_c(d, tmp_path / "e")
+    src = next(f for f in files if f.name == "qb_2ch_miso.c")
+    obj = compile_c([src], tmp_path / "m.o", ["-c", "-O0", *STRICT], cwd=tmp_path / "e")
+    assert {"qb_2ch_miso_controller", "qb_safety_check_sensors_inline", "qb_safety_limit_inline"} <= _called_from(obj, "qb_2ch_miso_step")
 
 
 _CORE_HARNESS = r"""
