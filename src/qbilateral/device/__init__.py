@@ -25,33 +25,43 @@ Examples
 Traceback (most recent call last):
 ...
 qbilateral._errors.ParameterError: plant.slave.accelerometer_at must be 'motor' (= encoder_at) for the divided plant: P1 is the torque to the acceleration at the encoder's point and P2 = 1/s^2 integrates it into the encoder's angle, got 'load'
+
+The names are imported from their modules on first use (the exact models need sympy):
+``import qbilateral.device`` itself costs nothing.
 """
 
-from .sides import (
-    INPUTS,
-    MAX_STATES,
-    OUTPUTS,
-    PLACEMENTS,
-    Device,
-    DeviceSide,
-    LtiSide,
-    RigidSide,
-    TwoInertiaSide,
-)
-from .tables import MODELS, device_from_table, load_device, side_from_table
+from typing import TYPE_CHECKING
 
-__all__ = [
-    "INPUTS",
-    "OUTPUTS",
-    "PLACEMENTS",
-    "MAX_STATES",
-    "MODELS",
-    "Device",
-    "DeviceSide",
-    "RigidSide",
-    "TwoInertiaSide",
-    "LtiSide",
-    "side_from_table",
-    "device_from_table",
-    "load_device",
-]
+from .. import _lazy_exports
+
+_EXPORTS = {
+    "INPUTS": "sides",
+    "OUTPUTS": "sides",
+    "PLACEMENTS": "sides",
+    "MAX_STATES": "sides",
+    "MODELS": "tables",
+    "Device": "sides",
+    "DeviceSide": "sides",
+    "RigidSide": "sides",
+    "TwoInertiaSide": "sides",
+    "LtiSide": "sides",
+    "side_from_table": "tables",
+    "device_from_table": "tables",
+    "load_device": "tables",
+}
+__all__ = list(_EXPORTS)
+__getattr__, __dir__ = _lazy_exports(__name__, _EXPORTS)
+
+if TYPE_CHECKING:  # what static checkers see; at run time __getattr__ imports on first use
+    from .sides import (
+        INPUTS,
+        MAX_STATES,
+        OUTPUTS,
+        PLACEMENTS,
+        Device,
+        DeviceSide,
+        LtiSide,
+        RigidSide,
+        TwoInertiaSide,
+    )
+    from .tables import MODELS, device_from_table, load_device, side_from_table

@@ -13,9 +13,11 @@ parser, built at every ``qbilateral`` start) costs no numpy, pyarrow or multipro
 import.
 """
 
-import importlib
+from typing import TYPE_CHECKING
 
-_NAMES = {
+from .. import _lazy_exports
+
+_EXPORTS = {
     "pareto_front": "report",
     "SweepResult": "runner",
     "run_sweep": "runner",
@@ -27,17 +29,11 @@ _NAMES = {
     "parse_spec": "spec",
     "read_results": "store",
 }
+__all__ = sorted(_EXPORTS)
+__getattr__, __dir__ = _lazy_exports(__name__, _EXPORTS)
 
-__all__ = sorted(_NAMES)
-
-
-def __getattr__(name):
-    if name in _NAMES:
-        value = getattr(importlib.import_module(f".{_NAMES[name]}", __name__), name)
-        globals()[name] = value
-        return value
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-
-
-def __dir__():
-    return sorted(set(globals()) | set(_NAMES))
+if TYPE_CHECKING:  # what static checkers see; at run time __getattr__ imports on first use
+    from .report import pareto_front
+    from .runner import SweepResult, run_sweep
+    from .spec import DESIGN_FACTS, METRICS, Axis, SweepSpec, load_spec, parse_spec
+    from .store import read_results
