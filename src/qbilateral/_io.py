@@ -151,6 +151,10 @@ def write_atomic(path, data: str | bytes, *, make_parents: bool = False, what: s
         raise
 
 
+#: vertices per piece when Agg draws a long trace (matplotlib's ``agg.path.chunksize``)
+FIGURE_PATH_CHUNK = 5000
+
+
 def save_figure(fig, path, dpi: int = 110, *, make_parents: bool = True) -> None:
     """Save a matplotlib figure as PNG atomically (permissions as :func:`write_atomic`)."""
     path = Path(path)
@@ -161,7 +165,14 @@ def save_figure(fig, path, dpi: int = 110, *, make_parents: bool = True) -> None
     try:
         os.fchmod(fd, 0o666 & ~_umask())
         os.close(fd)
-        fig.savefig(tmp, dpi=dpi)
+        import matplotlib
+
+        # Agg rasterizes a long trace in pieces of this many vertices: the dense traces of a
+        # long run (20 000 points of chattering torque) otherwise take ~30 MB of rasterizer
+        # cells per figure, which set a long simulation's peak memory (matplotlib's own
+        # remedy for large paths; the pieces join on shared vertices)
+        with matplotlib.rc_context({"agg.path.chunksize": FIGURE_PATH_CHUNK}):
+            fig.savefig(tmp, dpi=dpi)
         os.replace(tmp, path)
     except BaseException:
         with contextlib.suppress(FileNotFoundError):

@@ -578,7 +578,13 @@ def program() -> None:
     though the interrupt is handled here, and the interpreter would then end itself with
     SIGINT at exit (status -2) instead of 130.  The output sets are already removed by then,
     so nothing is skipped that matters.
+
+    pyarrow (the streamed Parquet logs) allocates from the system allocator in this process
+    unless ``ARROW_DEFAULT_MEMORY_POOL`` says otherwise: its default mimalloc pool keeps
+    ~15 MB of freed encoder buffers resident, which a long ``simulate`` pays in peak memory
+    (benchmarks/sim_memory.py).  It must be set before pyarrow is loaded, hence here.
     """
+    os.environ.setdefault("ARROW_DEFAULT_MEMORY_POOL", "system")
     try:
         code = main()
     except KeyboardInterrupt:  # before a command started (while its arguments were read)

@@ -120,3 +120,29 @@ def test_rows_limit_names_log_every(tmp_path, monkeypatch):
     with pytest.raises(ParameterError, match=r"^log.every must be >= 5 for 500 samples"):
         simmod.simulate_to_dir(tmp_path / "s.toml", tmp_path / "out")
     assert not (tmp_path / "out").exists()
+
+
+def test_signal_writer_streams_the_npz_through_raw_columns(tmp_path):
+    """The npz is assembled from per-column raw files written as the chunks come (nothing
+    reads the Parquet file back); the raw files are gone after close, and a failed run
+    (close(complete=False)) writes no npz."""
+    from qbilateral.experiments.simulate import SignalWriter
+
+    rng = np.random.default_rng(5)
+    chunks = [{"t": rng.standard_normal(n), "th_m": rng.standard_normal(n), "contact": rng.random(n) > 0.5} for n in (3, 1, 700)]
+    paths = [tmp_path / f for f in ("s.csv", "s.parquet", "s.npz")]
+    with SignalWriter(*paths, ("t", "th_m", "contact")) as w:
+        for c in chunks:
+            w.write(c)
+    npz = np.load(paths[2])
+    for name in ("t", "th_m", "contact"):
+        assert np.array_equal(npz[name], np.concatenate([c[name] for c in chunks])), name
+    assert npz["contact"].dtype == bool
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["s.csv", "s.npz", "s.parquet"]
+
+    failed = tmp_path / "failed"
+    failed.mkdir()
+    w = SignalWriter(failed / "s.csv", failed / "s.parquet", failed / "s.npz", ("t",))
+    w.write({"t": np.arange(4.0)})
+    w.close(complete=False)
+    assert sorted(p.name for p in failed.iterdir()) == ["s.csv", "s.parquet"]

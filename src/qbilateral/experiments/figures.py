@@ -63,11 +63,15 @@ def _panels(axes, run, title=None, legend=True):
             a.legend(**_LEGEND)
 
 
-def run_figures(run: dict, title: str) -> tuple:
-    """``(response, torques)`` figures of one run: the Fig. 6 layout, and per side the
-    controller torque ``tau_fb`` over the applied drive torque ``tau_applied``."""
+def _response_figure(run: dict, title: str):
+    """The Fig. 6 layout of one run."""
     response = _figure((8.5, 9))
     _panels(response.subplots(4, 1, sharex=True), run, title)
+    return response
+
+
+def _torques_figure(run: dict, title: str):
+    """Per side, the controller torque ``tau_fb`` over the applied drive torque."""
     torques = _figure((8.5, 5))
     axes = torques.subplots(2, 1, sharex=True)
     t = run["t"]
@@ -79,14 +83,33 @@ def run_figures(run: dict, title: str) -> tuple:
         ax.grid(alpha=0.3)
     axes[-1].set_xlabel("time [s]")
     torques.suptitle(f"{title}: torque commands", fontsize=9)
-    return response, torques
+    return torques
+
+
+_RUN_FIGURES = (("response", _response_figure), ("torques", _torques_figure))
+
+
+def run_figures(run: dict, title: str) -> tuple:
+    """``(response, torques)`` figures of one run: the Fig. 6 layout, and per side the
+    controller torque ``tau_fb`` over the applied drive torque ``tau_applied``."""
+    return tuple(make(run, title) for _, make in _RUN_FIGURES)
 
 
 def plot_run(run: dict, path_prefix: str, title: str) -> list[str]:
-    """Write ``<prefix>_response.png`` (Fig. 6 layout) and ``<prefix>_torques.png``."""
-    paths = [f"{path_prefix}_response.png", f"{path_prefix}_torques.png"]
-    for fig, path in zip(run_figures(run, title), paths):
-        save_figure(fig, path)
+    """Write ``<prefix>_response.png`` (Fig. 6 layout) and ``<prefix>_torques.png``.
+
+    One figure at a time, each gone before the next is drawn: a figure of 20 000-row
+    traces takes ~40 MB while it renders, and a long simulation's peak memory is set here."""
+    import gc
+
+    paths = []
+    for name, make in _RUN_FIGURES:
+        fig = make(run, title)
+        paths.append(f"{path_prefix}_{name}.png")
+        save_figure(fig, paths[-1])
+        fig.clear()
+        del fig
+        gc.collect()  # matplotlib's artists hold reference cycles
     return paths
 
 

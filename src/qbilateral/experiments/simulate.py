@@ -22,7 +22,7 @@ from .figures import plot_run
 from .metrics import OnlineMetrics
 from .scenarios import load_experiment, method_config
 
-__all__ = ["simulate_to_dir", "MAX_OUTPUT_ROWS", "FIGURE_POINTS", "SignalWriter", "Decimator", "npz_from_parquet"]
+__all__ = ["simulate_to_dir", "MAX_OUTPUT_ROWS", "FIGURE_POINTS", "SignalWriter", "Decimator"]
 
 
 #: Largest number of logged rows ``simulate --out`` writes (signals.csv: about 0.5 kB a
@@ -36,28 +36,41 @@ CHUNK_ROWS = 8192
 
 
 class SignalWriter:
-    """signals.csv and signals.parquet of the chosen columns, written chunk by chunk.
+    """signals.csv, signals.parquet and signals.npz of the chosen columns, written chunk by
+    chunk.
 
     The CSV has a header line of the names, then one line per row, every value as Python
     writes a float (shortest round-trip form; contact as 1.0 / 0.0).  The Parquet file
     (pyarrow.parquet.ParquetWriter) has one row group per chunk, float64 columns and
-    ``contact`` as bool; pandas, polars and MATLAB (parquetread) read it.
+    ``contact`` as bool; pandas, polars and MATLAB (parquetread) read it.  The npz
+    (``numpy.load`` gives one array per signal) needs each column whole and in one piece,
+    so every column is appended to a raw file of its own beside the npz as the chunks come,
+    and :meth:`close` copies them into the npz's members block by block and removes them:
+    nothing holds more than one chunk (reading the columns back from the Parquet file
+    instead made pyarrow's buffers grow the process by tens of MB in a long run).
 
     Parameters
     ----------
-    csv_path, parquet_path : path
+    csv_path, parquet_path, npz_path : path
         The files (created, or replaced).
     columns : sequence of str
         The signal names written, in order.
     """
 
-    def __init__(self, csv_path, parquet_path, columns):
+    #: bytes copied at a time from a raw column into the npz
+    COPY_BLOCK = 1 << 20
+
+    def __init__(self, csv_path, parquet_path, npz_path, columns):
         import pyarrow as pa
         import pyarrow.parquet as pq
 
         self.columns = tuple(columns)
         self._pa = pa
         self._schema = pa.schema([(c, pa.bool_() if c == "contact" else pa.float64()) for c in self.columns])
+        self._dtypes = [np.dtype(bool) if c == "contact" else np.dtype(np.float64) for c in self.columns]
+        self._npz_path = Path(npz_path)
+        self._raw_paths = [self._npz_path.with_name(f".{self._npz_path.name}.{i}.raw") for i in range(len(self.columns))]
+        self._raw = [open(rp, "wb") for rp in self._raw_paths]
         self._csv_file = open(csv_path, "w", newline="")
         self._csv = csv.writer(self._csv_file)
         self._csv.writerow(self.columns)
@@ -72,37 +85,42 @@ class SignalWriter:
         for i in range(0, len(cols[0]) if cols else 0, 4096):
             self._csv.writerows(zip(*(np.asarray(c[i : i + 4096], dtype=float).tolist() for c in cols)))
         self._pq.write_table(self._pa.Table.from_arrays([self._pa.array(c) for c in cols], schema=self._schema))
+        for f, c, dtype in zip(self._raw, cols, self._dtypes):
+            f.write(np.ascontiguousarray(c, dtype=dtype).tobytes())
         self.rows += len(cols[0]) if cols else 0
 
-    def close(self) -> None:
-        """Finish both files (the Parquet footer)."""
-        self._pq.close()
-        self._csv_file.close()
+    def _write_npz(self) -> None:
+        """The npz from the raw columns: each member an .npy header for the column's length
+        and dtype, then the column's bytes."""
+        with zipfile.ZipFile(self._npz_path, "w", compression=zipfile.ZIP_DEFLATED, allowZip64=True) as zf:
+            for name, dtype, rp in zip(self.columns, self._dtypes, self._raw_paths):
+                header = {"descr": np.lib.format.dtype_to_descr(dtype), "fortran_order": False, "shape": (self.rows,)}
+                with zf.open(f"{name}.npy", "w", force_zip64=True) as f, open(rp, "rb") as raw:
+                    np.lib.format.write_array_header_1_0(f, header)
+                    while block := raw.read(self.COPY_BLOCK):
+                        f.write(block)
+
+    def close(self, complete: bool = True) -> None:
+        """Finish the files (the Parquet footer, the npz unless ``complete`` is false: the
+        run failed and its output set is dropped) and remove the raw columns."""
+        try:
+            self._pq.close()
+            self._csv_file.close()
+            for f in self._raw:
+                f.close()
+            if complete:
+                self._write_npz()
+        finally:
+            for f in self._raw:
+                f.close()
+            for rp in self._raw_paths:
+                rp.unlink(missing_ok=True)
 
     def __enter__(self):
         return self
 
-    def __exit__(self, *exc):
-        self.close()
-
-
-def npz_from_parquet(parquet_path, npz_path, batch_rows: int = 65536) -> None:
-    """signals.npz (``numpy.load`` gives one array per signal) from the Parquet file, one
-    column at a time and each column in batches of ``batch_rows`` (``np.savez`` needs every
-    array at once: this holds one batch): each member is an .npy header for the column's
-    length and dtype, then its data as the batches come."""
-    import pyarrow.parquet as pq
-
-    pf = pq.ParquetFile(str(parquet_path))
-    n = pf.metadata.num_rows
-    with zipfile.ZipFile(npz_path, "w", compression=zipfile.ZIP_DEFLATED, allowZip64=True) as zf:
-        for name in pf.schema_arrow.names:
-            dtype = np.dtype(bool) if name == "contact" else np.dtype(np.float64)
-            header = {"descr": np.lib.format.dtype_to_descr(dtype), "fortran_order": False, "shape": (n,)}
-            with zf.open(f"{name}.npy", "w", force_zip64=True) as f:
-                np.lib.format.write_array_header_1_0(f, header)
-                for batch in pf.iter_batches(batch_size=batch_rows, columns=[name]):
-                    f.write(np.ascontiguousarray(batch.column(0).to_numpy(zero_copy_only=False), dtype=dtype).tobytes())
+    def __exit__(self, exc_type, exc, tb):
+        self.close(complete=exc_type is None)
 
 
 class Decimator:
@@ -140,8 +158,8 @@ def simulate_to_dir(scenario, out_dir, method: int | None = None, realization: s
 
     - ``signals.csv``, ``signals.parquet`` and ``signals.npz``: ``t`` and the signals of
       ``[log] signals`` (default every logged signal, docs/sim.md), SI units, one row per
-      ``log.every`` samples; streamed to disk chunk by chunk (the npz from the Parquet
-      file, one column at a time);
+      ``log.every`` samples; streamed to disk chunk by chunk (the npz's columns through
+      raw files of their own, :class:`SignalWriter`);
     - ``metrics.json``: the paper's metrics (RMS/max of theta_e, tau_e1, tau_e2, tau_e) and
       the input oscillation, SI units, computed online over every logged row, with the
       scenario and design that made them;
@@ -171,12 +189,11 @@ def simulate_to_dir(scenario, out_dir, method: int | None = None, realization: s
             )
         acc = OnlineMetrics(cfg.timing.ts)
         keep = Decimator(cfg.timing.n_rows, FIGURE_POINTS)
-        with SignalWriter(stage / "signals.csv", stage / "signals.parquet", cfg.log.columns) as w:
+        with SignalWriter(stage / "signals.csv", stage / "signals.parquet", stage / "signals.npz", cfg.log.columns) as w:
             for chunk in iter_chunks(cfg, d, chunk_rows=CHUNK_ROWS):
                 w.write(chunk)
                 acc.update(chunk)
                 keep.update(chunk)
-        npz_from_parquet(stage / "signals.parquet", stage / "signals.npz")
         met = acc.result()
         doc = {
             "scenario": str(exp.path),
