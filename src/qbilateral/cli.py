@@ -178,7 +178,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="export a `design --json` document (e.g. tune's best_design.json) instead of designing a PRESET [path]; "
                    "checked as qbilateral-rt --design checks it, its sampled loop included")  # fmt: skip
     p.add_argument("--out", metavar="DIR", required=True, help="directory to write PREFIX.h, PREFIX.c, qbilateral/safety.h, qbilateral/safety.c, "
-                   "qbilateral/ss.h, qbilateral/ss.c (double only), main.c and Makefile into [path]")
+                   "main.c and Makefile into [path]")
     p.add_argument("--name", metavar="PREFIX", default=None, help="identifier prefix of the C module [name] (default qb_<preset with - as _>)")
     p.add_argument("--float32", action="store_true", help="float instead of double coefficients and signals [flag]")
     # the exported safety layer (docs/safety.md); --tau-max is a design option (the clamp)
