@@ -53,6 +53,47 @@ def test_import_loads_no_heavy_library(statement):
     assert not _modules_after(statement) & set(HEAVY)
 
 
+#: runs ``python -m qbilateral ARGS`` and writes sys.modules at the process's exit to a file
+CLI_PROBE = """
+import atexit, json, runpy, sys
+out, args = sys.argv[1], sys.argv[2:]
+atexit.register(lambda: open(out, "w").write(json.dumps(sorted(sys.modules))))
+sys.argv = ["qbilateral", *args]
+runpy.run_module("qbilateral", run_name="__main__", alter_sys=True)
+"""
+
+
+def _cli_modules(tmp_path, *args) -> set:
+    """Top-level names in sys.modules when ``qbilateral ARGS`` exits (status 0)."""
+    out = tmp_path / "modules.json"
+    p = _python(CLI_PROBE, str(out), *args)
+    assert p.returncode == 0, p.stderr
+    return {m.split(".")[0] for m in json.loads(out.read_text())}
+
+
+@pytest.mark.parametrize("args", [("--version",), ("--help",), ("design", "--help")], ids=" ".join)
+def test_cli_start_loads_no_heavy_library(tmp_path, args):
+    """Building the parser (every subcommand with the design options' help, which reads the
+    parameter table and the default DesignParameters) costs no numpy, sympy, scipy, ..."""
+    assert not _cli_modules(tmp_path, *args) & set(HEAVY)
+
+
+@pytest.mark.parametrize("preset", ["4ch-dob", "2ch-mimo-divided"])
+def test_design_command_imports_only_what_the_design_needs(tmp_path, preset):
+    """``qbilateral design PRESET --json`` needs sympy (the exact synthesis), numpy and
+    scipy.linalg (balancing, the sampled-loop check); not python-control, matplotlib,
+    scipy.signal, pyarrow, dask or tqdm.  (The 4ch path and the divided MIMO path.)"""
+    out = tmp_path / "modules.json"
+    p = _python(CLI_PROBE, str(out), "design", preset, "--json")
+    assert p.returncode == 0, p.stderr
+    assert json.loads(p.stdout)["preset"] == preset
+    modules = set(json.loads(out.read_text()))
+    tops = {m.split(".")[0] for m in modules}
+    assert {"sympy", "numpy"} <= tops  # the probe sees the imports (the design ran)
+    assert not tops & {"control", "matplotlib", "pyarrow", "dask", "distributed", "tqdm"}
+    assert "scipy.signal" not in modules
+
+
 def test_first_use_of_a_name_imports_its_module():
     """The other side of the laziness: the name works, and brings its library with it."""
     code = (
@@ -61,6 +102,21 @@ def test_first_use_of_a_name_imports_its_module():
         "p = qbilateral.DesignParameters(wc=500.0)\n"
         "assert p.wc == 500.0 and 'qbilateral.design.presets' in sys.modules\n"
         "assert qbilateral.PRESETS is sys.modules['qbilateral.design.presets'].PRESETS\n"
+    )
+    p = _python(code)
+    assert p.returncode == 0, p.stderr
+
+
+def test_a_name_is_bound_when_its_module_loads():
+    """As the eager ``from .core import simulate`` did: the package's name is the module's
+    object as the module defined it, even when the module's attribute was replaced before
+    the package's name was first used (a test's monkeypatch, undone later, must not leak)."""
+    code = (
+        "import qbilateral.sim.core as core\n"
+        "real = core.simulate\n"
+        "core.simulate = None\n"
+        "import qbilateral.sim\n"
+        "assert qbilateral.sim.simulate is real, qbilateral.sim.simulate\n"
     )
     p = _python(code)
     assert p.returncode == 0, p.stderr

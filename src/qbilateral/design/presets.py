@@ -15,18 +15,15 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass
-
-import numpy as np
-from sympy.polys.matrices import DomainMatrix
+from typing import TYPE_CHECKING
 
 from .._errors import ParameterError, check_int_range, check_quantity
-from . import _rational as R
-from .fourchannel import FourChannelGains, four_channel_controller
-from .plants import Actuator
-from .qfilters import FAMILIES, lowpass, offdiagonal_q
-from .realization import DISCRETIZATION_METHODS, StateSpaceData, balance, discretize, exact_minimal_realization
-from .result import ControllerDesign
-from .synthesis import divided_q_controllers, q_controller
+
+if TYPE_CHECKING:  # annotations only; the functions import what they use (sympy, numpy) when run
+    from sympy.polys.matrices import DomainMatrix
+
+    from .plants import Actuator
+    from .result import ControllerDesign
 
 __all__ = ["PRESETS", "PAPER_METHODS", "REALIZATIONS", "DesignParameters", "design", "custom_design", "preset_inputs", "formulation_plants", "scaled_input_names"]
 
@@ -142,6 +139,9 @@ class DesignParameters:
     force_scale: float = 1.0
 
     def __post_init__(self):
+        from .qfilters import FAMILIES
+        from .realization import DISCRETIZATION_METHODS
+
         for name, kind in FIELD_KINDS.items():
             value = getattr(self, name)
             if value is None and name in _OPTIONAL:
@@ -166,10 +166,14 @@ class DesignParameters:
 
     @property
     def master(self) -> Actuator:
+        from .plants import Actuator
+
         return Actuator(self.Jm, self.Bm, "m")
 
     @property
     def slave(self) -> Actuator:
+        from .plants import Actuator
+
         return Actuator(self.Js, self.Bs, "s")
 
     def cutoffs(self, formulation: str) -> dict:
@@ -201,6 +205,8 @@ class DesignParameters:
 
 
 def _q(p: DesignParameters, cutoff: float, name: str):
+    from .qfilters import lowpass
+
     return lowpass(cutoff, p.q_order, p.q_zero_multiplicity, p.q_family, name)
 
 
@@ -223,6 +229,14 @@ def formulation_plants(device, formulation: str) -> tuple:
 def _synthesize(formulation: str, p: DesignParameters, device, inputs):
     """The exact controller of a preset: in the virtual coordinates of the scaling (below)
     when ``p`` is scaled, then brought back to the physical signals."""
+    from sympy.polys.matrices import DomainMatrix
+
+    from . import _rational as R
+    from .fourchannel import FourChannelGains, four_channel_controller
+    from .plants import Actuator
+    from .qfilters import offdiagonal_q
+    from .synthesis import divided_q_controllers, q_controller
+
     alpha, beta = R.exact(p.position_scale, "position_scale"), R.exact(p.force_scale, "force_scale")
     ratio = alpha / beta
     if formulation == "4ch":
@@ -268,6 +282,8 @@ def _check_matched_virtual_sides(P: DomainMatrix, p: DesignParameters) -> None:
     position difference back: th_m - th_s' from d_m is -P_m + Q' P_s', which vanishes at DC
     only when the virtual sides are alike, P_s' = (alpha/beta) P_s = P_m.  A scaled MIMO
     design promises th_m - alpha th_s -> 0, so the scales must match the sides."""
+    from . import _rational as R
+
     Pm, Ps = P.to_list()[0][0], P.to_list()[1][1]
     if Pm != Ps:
         ratio = Pm / (Ps * R.FIELD(R.exact(p.force_scale) / R.exact(p.position_scale)))
@@ -282,6 +298,8 @@ def _check_matched_virtual_sides(P: DomainMatrix, p: DesignParameters) -> None:
 
 def _virtual_plant(P: DomainMatrix, ratio) -> DomainMatrix:
     """``P`` (or ``P1``) with the slave's column (the second) times ``alpha/beta``."""
+    from . import _rational as R
+
     if ratio == 1:
         return P
     rows = [[e * R.FIELD(ratio) if j == 1 else e for j, e in enumerate(row)] for row in P.to_list()]
@@ -290,6 +308,8 @@ def _virtual_plant(P: DomainMatrix, ratio) -> DomainMatrix:
 
 def _physical(C: DomainMatrix, inputs, alpha, beta) -> DomainMatrix:
     """The controller of the virtual coordinates in the physical signals."""
+    from . import _rational as R
+
     if alpha == 1 and beta == 1:
         return C
     col = [alpha if name.strip() in ("th_s", "acc_s") else 1 for name in inputs]
@@ -368,6 +388,8 @@ def _required_relative_degree(formulation: str, plants) -> int:
     products of ``(I - Q)^-1 Q`` (relative degree >= that of Q') with P^+ (or P1^+ and
     P1^+ P2^+ for the divided plant), so Q' must have at least minus the smallest relative
     degree of those matrices' elements (sufficient; exact cancellations can only help)."""
+    from . import _rational as R
+
     mats = [R.pseudo_inverse(plants[0], "P")]
     if len(plants) == 2:
         mats.append(mats[0] * R.pseudo_inverse(plants[1], "P2"))
@@ -425,6 +447,8 @@ def design(
     >>> d.sympy_matrix()[0, 0]
     147*(s + 350)*(17*s + 59)/(100*s*(s + 1400))
     """
+    import numpy as np
+
     formulation, inputs, methods = PRESETS[_check_preset(preset)]
     p = _replace(params, overrides)
     p, device = _nominal_device(formulation, p, device, overrides)
@@ -453,6 +477,10 @@ def _replace(params, overrides) -> DesignParameters:
 def _realize(name, parameters, inputs, C, parts, design_q, p: DesignParameters, w_ref, check_discrete_loop, device) -> ControllerDesign:
     """Minimal realization, balancing, discretization and the sampled-loop check (shared by
     the presets and :func:`custom_design`)."""
+    from . import _rational as R
+    from .realization import StateSpaceData, balance, discretize, exact_minimal_realization
+    from .result import ControllerDesign
+
     for i, row in enumerate(C.to_list()):
         for j, e in enumerate(row):
             if not R.is_proper(e):
@@ -516,6 +544,10 @@ FORMULATION_INPUTS = {f: inputs for f, inputs, _ in PRESETS.values()}
 
 def _largest_pole(Ms) -> float:
     """Largest pole magnitude [rad/s] among the elements of the matrices (a frequency scale)."""
+    import numpy as np
+
+    from . import _rational as R
+
     best = 0.0
     for M in Ms:
         for row in M.to_list():
@@ -558,7 +590,12 @@ def custom_design(
     >>> d.order
     2
     """
+    import numpy as np
+    from sympy.polys.matrices import DomainMatrix
+
+    from . import _rational as R
     from .qfilters import user_q_matrix
+    from .synthesis import divided_q_controllers, q_controller
 
     if formulation not in ("miso", "mimo", "miso-divided", "mimo-divided"):
         raise ParameterError("formulation", formulation, "one of miso, mimo, miso-divided, mimo-divided")

@@ -19,13 +19,13 @@ rounded numbers, so the ``s^k`` zero of ``1 - Q'`` stays exact.
 from __future__ import annotations
 
 import math
-
-import numpy as np
-import sympy as sp
-from sympy.polys.matrices import DomainMatrix
+from typing import TYPE_CHECKING
 
 from .._errors import ParameterError, check_int_range, check_positive
-from . import _rational as R
+
+if TYPE_CHECKING:  # annotations only; the functions import sympy and numpy when run
+    import sympy as sp
+    from sympy.polys.matrices import DomainMatrix
 
 __all__ = ["FAMILIES", "denominator_coeffs", "lowpass", "offdiagonal_q", "user_q_matrix"]
 
@@ -35,6 +35,8 @@ FAMILIES = ("butterworth", "binomial")
 def _normalized_butterworth(n: int) -> list[sp.Rational]:
     """Coefficients a_0..a_n (ascending; the polynomial is palindromic) of the
     unit-cutoff Butterworth polynomial of order n.  Orders 1 and 3 are exact."""
+    import sympy as sp
+
     if n == 1:
         return [sp.Integer(1), sp.Integer(1)]
     if n == 3:
@@ -58,6 +60,10 @@ def denominator_coeffs(
     >>> denominator_coeffs(700)
     [1, 1400, 980000, 343000000]
     """
+    import sympy as sp
+
+    from . import _rational as R
+
     wc = R.exact(check_positive(name, cutoff), name)
     n = check_int_range("q_order", order, 1)
     if family == "butterworth":
@@ -96,6 +102,8 @@ def lowpass(
     >>> R.to_expr(lowpass(1))
     (2*s + 1)/((s + 1)*(s**2 + s + 1))
     """
+    from . import _rational as R
+
     n = check_int_range("q_order", order, 2)
     k = check_int_range("q_zero_multiplicity", zero_multiplicity, 1, n - 1)
     den = denominator_coeffs(cutoff, n, family, name)  # descending, length n+1
@@ -106,6 +114,8 @@ def lowpass(
 
 def offdiagonal_q(q12, q21) -> DomainMatrix:
     """(31)-(33), (59)-(61): ``[[0, -Q'12], [-Q'21, 0]]``."""
+    from . import _rational as R
+
     return R.matrix([[R.FIELD(0), -q12], [-q21, R.FIELD(0)]])
 
 
@@ -120,6 +130,7 @@ def _from_control(sys, name: str):
     if not _is_control_system(sys):
         return sys
     import control
+    import numpy as np
 
     if not sys.isctime(strict=True):
         raise ParameterError(name, f"a system with dt = {sys.dt}", "a continuous-time system (dt = 0)")
@@ -143,6 +154,10 @@ def user_q_matrix(entries, name: str = "Q") -> DomainMatrix:
     continuous-time python-control system.
     Coefficients become exact rationals; degrees and coefficient sizes are bounded.
     """
+    import numpy as np
+
+    from . import _rational as R
+
     entries = _from_control(entries, name)
     if isinstance(entries, (str, bytes)) or not isinstance(entries, (list, tuple, np.ndarray)):
         raise ParameterError(name, entries, "a square matrix (a list of rows)")

@@ -27,15 +27,14 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from fractions import Fraction
-
-import numpy as np
-import scipy.linalg as sla
-import sympy as sp
-from sympy import QQ
-from sympy.polys.matrices import DomainMatrix
+from typing import TYPE_CHECKING
 
 from .._errors import ParameterError
-from . import _rational as R
+
+if TYPE_CHECKING:  # annotations only; the functions import numpy, scipy.linalg, sympy when run
+    import numpy as np
+    import sympy as sp
+    from sympy.polys.matrices import DomainMatrix
 
 __all__ = [
     "StateSpaceData",
@@ -66,6 +65,8 @@ class ExactRealization:
 
     def is_controllable(self) -> bool:
         """Exact rank test of ``[B, AB, ..., A^(n-1) B]``."""
+        from sympy.polys.matrices import DomainMatrix
+
         n = self.order
         if n == 0:
             return True
@@ -81,6 +82,8 @@ class ExactRealization:
 
     def to_float(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """(A, B, C, D) as float arrays in s: ``A_s = w A``, ``B_s = C_s scale sqrt(w)``."""
+        import numpy as np
+
         w = float(self.w_ref)
         A, B, C, D = (_to_float(M) for M in (self.A, self.B, self.C, self.D))
         r = np.sqrt(w)
@@ -88,6 +91,8 @@ class ExactRealization:
 
 
 def _to_float(M: DomainMatrix) -> np.ndarray:
+    import numpy as np
+
     rows, cols = M.shape
     out = np.zeros((rows, cols))
     for i, row in enumerate(M.to_list()):
@@ -97,6 +102,8 @@ def _to_float(M: DomainMatrix) -> np.ndarray:
 
 
 def _observability(A: DomainMatrix, C: DomainMatrix) -> DomainMatrix:
+    from sympy.polys.matrices import DomainMatrix
+
     n = A.shape[0]
     blocks, M = [], C
     for _ in range(n):
@@ -124,6 +131,11 @@ def exact_minimal_realization(G: DomainMatrix, w_ref) -> ExactRealization:
     ParameterError
         When an element is improper.
     """
+    from sympy import QQ
+    from sympy.polys.matrices import DomainMatrix
+
+    from . import _rational as R
+
     w = R.exact(w_ref, "w_ref")
     p, q = G.shape
     E = [[R.scale_frequency(e, w) for e in row] for row in G.to_list()]
@@ -200,6 +212,8 @@ def exact_minimal_realization(G: DomainMatrix, w_ref) -> ExactRealization:
 def _gramian_factor(W: np.ndarray) -> np.ndarray:
     """L with W = L L^T for a symmetric positive semi-definite W (eigen-decomposition,
     robust where a Cholesky factorization fails on round-off)."""
+    import numpy as np
+
     W = (W + W.T) / 2
     lam, U = np.linalg.eigh(W)
     return U * np.sqrt(np.clip(lam, 0.0, None))
@@ -222,6 +236,9 @@ def balance(A, B, C, D, dt: float = 0.0, alpha: float | None = None):
         the smallest of these is below 1e-13 of the largest, balancing would be singular and
         the matrices are returned unchanged.
     """
+    import numpy as np
+    import scipy.linalg as sla
+
     A, B, C, D = (np.atleast_2d(np.asarray(M, dtype=float)) for M in (A, B, C, D))
     n = A.shape[0]
     if n == 0:
@@ -293,6 +310,8 @@ class StateSpaceData:
 
     def frequency_response(self, omega) -> np.ndarray:
         """Complex response at angular frequencies ``omega`` [rad/s], shape (outputs, inputs, len)."""
+        import numpy as np
+
         omega = np.atleast_1d(np.asarray(omega, dtype=float))
         pts = np.exp(1j * omega * self.dt) if self.dt > 0 else 1j * omega
         n = self.nstates
@@ -307,6 +326,8 @@ def _tustin(A, B, C, D, ts: float, prewarp: float | None):
     ``c = w0 / tan(w0 ts / 2)`` (exact match of the response at w0).  Written in the
     balanced-friendly symmetric form: with ``M = (c I - A)^-1``,
     ``Ad = (c I + A) M``, ``Bd = sqrt(2c) M B``, ``Cd = sqrt(2c) C M``, ``Dd = D + C M B``."""
+    import numpy as np
+
     n = A.shape[0]
     c = 2.0 / ts if prewarp is None else prewarp / np.tan(prewarp * ts / 2.0)
     M = np.linalg.inv(c * np.eye(n) - A)
@@ -316,6 +337,9 @@ def _tustin(A, B, C, D, ts: float, prewarp: float | None):
 
 def _zoh(A, B, C, D, ts: float):
     """Zero-order-hold equivalent: ``[Ad Bd; 0 I] = expm([A B; 0 0] ts)``."""
+    import numpy as np
+    import scipy.linalg as sla
+
     n, m = B.shape
     blk = np.zeros((n + m, n + m))
     blk[:n, :n] = A * ts
@@ -340,6 +364,8 @@ def discretize(sys: StateSpaceData, ts: float, method: str = "tustin", prewarp: 
     -------
     StateSpaceData with ``dt = ts``.
     """
+    import numpy as np
+
     if method not in DISCRETIZATION_METHODS:
         raise ParameterError("discretize", method, f"one of {', '.join(DISCRETIZATION_METHODS)}")
     if prewarp is not None:
