@@ -504,16 +504,4 @@ const char *qb_sim_signal_name(int i)
     return i >= 0 && i < QB_LOG_N_SIGNALS ? SIGNAL_NAMES[i] : NULL;
 }
 
-int qb_sim_abi(int64_t *sizes, int n)
-{
-    const int64_t all[11] = {(int64_t)sizeof(qb_sim_params),      (int64_t)sizeof(qb_rotor_params),
-                             (int64_t)sizeof(qb_actuator_params), (int64_t)sizeof(qb_encoder_params),
-                             (int64_t)sizeof(qb_accel_params),    (int64_t)sizeof(qb_signal_params),
-                             (int64_t)sizeof(qb_operator_params), (int64_t)sizeof(qb_env_params),
-                             (int64_t)sizeof(qb_channel_params),  (int64_t)sizeof(qb_controller_params),
-                             (int64_t)sizeof(qb_plant_params)};
-    int i;
-    for (i = 0; i < n && i < 11; ++i)
-        sizes[i] = all[i];
-    return i;
-}
+/* (qb_sim_abi and the binding description: sim_abi.c) */

@@ -85,3 +85,45 @@ def test_internal_entry_point_forces_the_general_path(native):
     assert abs(out[1] - gen[1]).max() < 1e-12  # th_m: the same RK4
     rc, *_ = run_opts(p, 1 << 7)  # a flag this core does not know
     assert rc == N.QB_EINVAL and keep is not None
+
+
+def test_sign_u_minus_c_y_is_applied_in_one_place(native):
+    # the core's controller gets -C, -D of the design, through N.applied_output_matrices only
+    import numpy as np
+
+    cfg, des = method_config(load_experiment(ROOT / "scenarios" / "case1_aluminium.toml"), 2)
+    p, keep = build_params(cfg, des)
+    C, D = (np.atleast_2d(np.asarray(M, dtype=float)) for M in (des.discrete.C, des.discrete.D))
+    got_c = np.ctypeslib.as_array(p.ctrl.C, shape=C.shape)
+    got_d = np.ctypeslib.as_array(p.ctrl.D, shape=D.shape)
+    assert np.array_equal(got_c, -C) and np.array_equal(got_d, -D) and keep is not None
+    Cn, Dn = N.applied_output_matrices(C, D)
+    assert np.array_equal(Cn, -C) and np.array_equal(Dn, -D) and Cn.flags.c_contiguous
+    # no second negation of a controller's output matrices in the simulator's modules
+    assert _negations_of_c_d(ROOT / "src" / "qbilateral" / "sim") == [("_native.py", "applied_output_matrices")] * 2
+
+
+def _negations_of_c_d(directory):
+    """(file, innermost enclosing function) of every unary minus applied to C or D (a name,
+    an attribute .C/.D, or a call whose first argument is one) in the modules' code."""
+    import ast
+
+    def is_cd(node):
+        if isinstance(node, ast.Call) and node.args:
+            node = node.args[0]
+        return (isinstance(node, ast.Name) and node.id in ("C", "D")) or (
+            isinstance(node, ast.Attribute) and node.attr in ("C", "D"))
+
+    found = []
+
+    def visit(node, fname, where):
+        if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+            where = node.name
+        if isinstance(node, ast.UnaryOp) and isinstance(node.op, ast.USub) and is_cd(node.operand):
+            found.append((fname, where))
+        for child in ast.iter_child_nodes(node):
+            visit(child, fname, where)
+
+    for path in sorted(directory.glob("*.py")):
+        visit(ast.parse(path.read_text()), path.name, None)
+    return found

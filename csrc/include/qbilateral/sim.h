@@ -208,6 +208,29 @@ const char *qb_sim_signal_name(int i);
  *  signal, operator, env, link, controller, plant]; returns the number written (<= n). */
 int qb_sim_abi(int64_t *sizes, int n);
 
+/*
+ * Bindings (sim_abi.c): the description a binding checks its mirror against, field by field.
+ * qb_sim_abi_field(i), i = 0, 1, ... until NULL: for every parameter struct above (and those
+ * it contains: rotor, plant, actuator, encoder, accel, signal, operator, env, channel,
+ * controller) one row with field NULL and size = sizeof(struct), then one row per field with
+ * its offsetof and sizeof [bytes].  qb_sim_abi_const(i): the named constants a binding
+ * mirrors (return codes, limits, and every value of the integrator, signal, environment
+ * and friction enums), name as in the headers.  Static tables: valid for the process.
+ */
+typedef struct {
+    const char *struct_name; /* the C typedef name, e.g. "qb_sim_params" */
+    const char *field;       /* the member's name; NULL in the struct's own row */
+    int64_t offset, size;    /* offsetof, sizeof [bytes] (struct row: 0, sizeof the struct) */
+} qb_abi_field;
+typedef struct {
+    const char *name; /* e.g. "QB_ENV_KELVIN_VOIGT" */
+    int64_t value;
+} qb_abi_const;
+/** Row i of the field table, NULL past its end. */
+const qb_abi_field *qb_sim_abi_field(int i);
+/** Row i of the constants table, NULL past its end. */
+const qb_abi_const *qb_sim_abi_const(int i);
+
 /**
  * Controller-parity helper: run the ss block over n samples of y (sample-major) into v,
  * starting from the caller's state (QB_SS_STATE_LEN(n_states) doubles), zeroed first if

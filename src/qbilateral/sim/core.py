@@ -24,7 +24,7 @@ from .config import RotorConfig, ScenarioConfig
 __all__ = ["simulate", "simulate_batch", "iter_chunks", "simulate_stream", "simulate_metrics", "DEFAULT_CHUNK_ROWS", "run_stats", "design_for", "build_params", "ss_filter", "SimulationDiverged"]
 
 
-_FRICTION_MODELS = {"tanh": 0, "linear_saturated": 1}  # QB_FRICTION_* (rotor.h)
+_FRICTION_MODELS = N.FRICTION  # QB_FRICTION_* (rotor.h), checked against the core at load
 
 
 class SimulationDiverged(RuntimeError):
@@ -113,8 +113,9 @@ def _controller_arrays(design, ts: float):
         raise ParameterError("design", getattr(design, "preset", "?"), f"a 2 x {m} controller for inputs {design.inputs}")
     if n == 0:
         A, B, C = np.zeros((0, 0)), np.zeros((0, m)), np.zeros((2, 0))
-    # u = -C y: the core's ss block applies no sign, so it gets the negated output matrices.
-    return _f64(A), _f64(B), _f64(-C), _f64(-D), L, n, m
+    # u = -C y: the core's ss block applies no sign (N.applied_output_matrices, the one place)
+    Cn, Dn = N.applied_output_matrices(C, D)
+    return _f64(A), _f64(B), Cn, Dn, L, n, m
 
 
 def _nominal(design, config):
