@@ -152,7 +152,7 @@ def write_atomic(path, data: str | bytes, *, make_parents: bool = False, what: s
 
 
 #: vertices per piece when Agg draws a long trace (matplotlib's ``agg.path.chunksize``)
-FIGURE_PATH_CHUNK = 5000
+FIGURE_PATH_CHUNK = 2000
 
 
 def save_figure(fig, path, dpi: int = 110, *, make_parents: bool = True) -> None:
