@@ -1,24 +1,20 @@
 /*
  * The simulated plant of the runner (--hw sim): the hardware-in-the-loop stand-in.
  *
- * The models are the simulation blocks of the core (docs/sim.md): rigid rotors (rotor.h),
- * drives with delay, saturation and lag (actuator.h), encoders and accelerometers
- * (sensors.h, with noise from prng.h), the operator on the master (operator.h, signal.h)
- * and the environment on the slave (environment.h).  Only the sides in cfg->sides are
- * simulated: a master process has the master rotor and the operator, a slave process the
- * slave rotor and the environment.
- *
- * Integration over one period (in write): `substeps` classical RK4 steps on (th, om, a_f)
- * per side (a_f: the accelerometer's output filter, a_f' = w_a (a_true - a_f)); the drive
- * torque comes from the exact lag solution at the stage times, the operator's intention
- * from a table on the half-sub-step grid.  Differences from qb_sim (sim.c), which is the
- * reference for offline studies: the slave's contact mode is decided at the start of each
- * sub-step (no split at the crossing), and a_f is an RK4 state instead of the exact
- * quadratic-input update.  Positions agree with qb_sim to ~1e-9 rad out of contact.
+ * The plant is the simulator's own (docs/sim.md), run plant-only (sim.h qb_sim_init_plant /
+ * qb_sim_plant_step / qb_sim_plant_sensors): the same rigid rotors, drives with delay,
+ * saturation and lag, encoders and accelerometers (with the same noise streams), the
+ * operator on the master and the environment on the slave, and the same integrator (RK4
+ * with `timing.substeps` steps per period: its fast paths, the split at wall contact, the
+ * accelerometer filter's exact update), so that there is no second copy of the physics
+ * here: this file maps the settings to qb_sim_params and the hardware ABI to the plant
+ * calls.  Driven with the commands an offline run computes, it reads that run's sensors bit
+ * for bit.  Both sides are integrated; only the sides in cfg->sides are read and
+ * commanded (the other side's drive gets 0 N m and its readings are 0).
  *
  * Settings: "key=value" items separated by commas or blanks, keys as in the scenario
  * schema (docs/scenario-schema.md); qb_hw_sim_help lists them with their defaults.
- * No allocation: one static instance.
+ * No allocation: one static instance (the qb_sim state and its workspace included).
  */
 #define _POSIX_C_SOURCE 200809L
 #include <errno.h>
@@ -27,18 +23,14 @@
 #include <stdlib.h>
 #include <string.h>
 
-#include "qbilateral/actuator.h"
-#include "qbilateral/environment.h"
-#include "qbilateral/operator.h"
-#include "qbilateral/prng.h"
-#include "qbilateral/rotor.h"
-#include "qbilateral/sensors.h"
-#include "qbilateral/signal.h"
+#include "qbilateral/sim.h"
 #include "rt.h"
 
 #define MAX_SUBSTEPS 64
-#define MAX_GRID (2 * MAX_SUBSTEPS + 1)
 #define MAX_DELAY 64
+/* Doubles of qb_sim workspace: enough for MAX_SUBSTEPS, MAX_DELAY and one sine (the
+ * largest settings), checked against qb_sim_workspace_len at open. */
+#define WORK_LEN 16384
 
 enum { M = QB_HW_MASTER, S = QB_HW_SLAVE };
 
@@ -54,28 +46,16 @@ typedef struct {
         mo_hold, mo_release, mo_rest;
     double env_type, env_position, env_stiffness, env_damping, env_exponent, env_no_pull;
     double substeps, seed;
-    /* derived parameters */
+    /* the simulator's parameters and its plant-only state (sim.h) */
     unsigned sides;
-    double ts, h;
-    int n_sub, n_grid;
-    qb_actuator_params act_p;
-    qb_encoder_params enc_p;
-    qb_accel_params acc_p;
-    qb_operator_params op;
-    qb_env_params env;
-    double J_eff[2], inv_J[2], inv_vc[2], acc_k, acc_w, grav, wall;
-    /* state */
-    int64_t k;
-    double th[2], om[2], af[2];
-    qb_actuator act[2];
-    double ring[2][QB_ACTUATOR_STATE_LEN(MAX_DELAY)];
-    qb_accel acc[2];
-    qb_rng rng[4];
-    qb_signal motion;
-    double motion_tab[QB_SIGNAL_STATE_LEN(1, MAX_GRID)];
-    double decay[MAX_GRID], thi[MAX_GRID], thid[MAX_GRID];
+    qb_sim_params par;
+    qb_sim_storage state;
+    double work[WORK_LEN];
     int open;
 } sim_plant;
+
+/* The controller qb_sim_params must hold: a plant-only run does not use it. */
+static const double NO_CTRL_D[2] = {0.0, 0.0}, NO_CTRL_L[4] = {0.0, 0.0, 0.0, 0.0};
 
 static sim_plant plant;
 
@@ -314,74 +294,15 @@ static int parse_settings(const char *args, char *err, size_t err_len)
 
 static int is_int_in(double v, double lo, double hi) { return v == floor(v) && v >= lo && v <= hi; }
 
-/* ----------------------------------------------------------------------- dynamics ---- */
-
-typedef struct {
-    double th, om, af;
-} st3;
-
-static inline st3 axpy(st3 y, double a, st3 k)
-{
-    st3 r;
-    r.th = y.th + a * k.th;
-    r.om = y.om + a * k.om;
-    r.af = y.af + a * k.af;
-    return r;
-}
-
-/* d/dt of side i at grid point j (drive torque tau), slave contact mode fixed. */
-static inline st3 rhs(int i, st3 y, double tau, int j, int contact)
-{
-    const sim_plant *p = &plant;
-    double tr, thdd;
-    st3 d;
-    if (i == M)
-        tr = -qb_operator_torque(&p->op, y.th, y.om, p->thi[j], p->thid[j], 0.0);
-    else
-        tr = contact ? qb_env_torque(&p->env, y.th, y.om) : 0.0;
-    thdd = qb_rotor_torque(tau, tr, y.om, p->damping[i], p->coulomb[i], p->inv_vc[i]) * p->inv_J[i];
-    d.th = y.om;
-    d.om = thdd;
-    d.af = p->acc_w * (qb_accel_true_g(p->acc_k, p->grav, p->acc_p.phi0, thdd, y.th) - y.af);
-    return d;
-}
-
-static void integrate(int i)
-{
-    sim_plant *p = &plant;
-    st3 y;
-    int n;
-    y.th = p->th[i];
-    y.om = p->om[i];
-    y.af = p->af[i];
-    for (n = 0; n < p->n_sub; ++n) {
-        const int j = 2 * n;
-        const double h = p->h;
-        const double ta = qb_actuator_output(&p->act[i], p->decay[j]);
-        const double tb = qb_actuator_output(&p->act[i], p->decay[j + 1]);
-        const double tc = qb_actuator_output(&p->act[i], p->decay[j + 2]);
-        const int contact = i == S && y.th > p->wall;
-        const st3 k1 = rhs(i, y, ta, j, contact);
-        const st3 k2 = rhs(i, axpy(y, 0.5 * h, k1), tb, j + 1, contact);
-        const st3 k3 = rhs(i, axpy(y, 0.5 * h, k2), tb, j + 1, contact);
-        const st3 k4 = rhs(i, axpy(y, h, k3), tc, j + 2, contact);
-        const double c = h / 6.0;
-        y.th += c * (k1.th + 2.0 * (k2.th + k3.th) + k4.th);
-        y.om += c * (k1.om + 2.0 * (k2.om + k3.om) + k4.om);
-        y.af += c * (k1.af + 2.0 * (k2.af + k3.af) + k4.af);
-    }
-    p->th[i] = y.th;
-    p->om[i] = y.om;
-    p->af[i] = y.af;
-}
-
 /* ------------------------------------------------------------------------- the ABI ---- */
 
 static int sim_open(const qb_hw_config *cfg, void **handle, char *err, size_t err_len)
 {
     sim_plant *p = &plant;
     const double pi = 3.141592653589793238462643383279;
-    int i, j, rc = 0;
+    qb_sim_params *q;
+    int64_t len;
+    int i;
     if (p->open) {
         snprintf(err, err_len, "simulated plant: already open");
         return -1;
@@ -416,79 +337,81 @@ static int sim_open(const qb_hw_config *cfg, void **handle, char *err, size_t er
         return -1;
     }
     p->sides = cfg->sides & 3u;
-    p->ts = cfg->period;
-    p->n_sub = (int)p->substeps;
-    p->n_grid = 2 * p->n_sub + 1;
-    p->h = p->ts / p->n_sub;
-    p->act_p.delay_samples = (int)p->act_delay;
-    p->act_p.lag_cutoff = 2.0 * pi * p->lag_cutoff_hz;
-    p->act_p.torque_limit = p->torque_limit;
-    p->enc_p.q = p->counts_per_rev > 0 ? 2.0 * pi / p->counts_per_rev : 0.0;
-    p->acc_p.radius = p->acc_radius;
-    p->acc_p.noise_density_g = p->acc_noise;
-    p->acc_p.bias_g = p->acc_bias;
-    p->acc_p.bias_drift_g = p->acc_drift;
-    p->acc_p.bandwidth_hz = p->acc_bw;
-    p->acc_p.range_g = p->acc_range;
-    p->acc_p.adc_bits = (int)p->acc_bits;
-    p->acc_p.gravity = p->acc_gravity != 0.0;
-    p->acc_p.phi0 = p->acc_phi0;
-    memset(&p->op, 0, sizeof p->op);
-    p->op.stiffness = p->op_stiffness;
-    p->op.damping = p->op_damping;
-    p->op.inertia = p->op_inertia;
-    p->op.damping_intended = p->op_damping_intended;
-    p->op.torque.type = QB_SIGNAL_ZERO;
-    if (p->mo_type == 0) {
-        p->op.motion.type = QB_SIGNAL_SINES;
-        p->op.motion.n_sines = 1;
-        p->op.motion.amplitude[0] = p->mo_amplitude;
-        p->op.motion.omega[0] = 2.0 * pi * p->mo_frequency;
-        p->op.motion.phase[0] = 0.0;
-        p->op.motion.offset = p->mo_offset;
-    } else if (p->mo_type == 1) {
-        p->op.motion.type = QB_SIGNAL_PRESS;
-        p->op.motion.x0 = p->mo_start;
-        p->op.motion.x1 = p->mo_press;
-        p->op.motion.t_approach = p->mo_approach;
-        p->op.motion.t_hold = p->mo_hold;
-        p->op.motion.t_release = p->mo_release;
-        p->op.motion.t_rest = p->mo_rest;
-    } else {
-        p->op.motion.type = QB_SIGNAL_ZERO;
-    }
-    p->env.type = (int)p->env_type;
-    p->env.no_pull = p->env_no_pull != 0.0;
-    p->env.position = p->env_position;
-    p->env.stiffness = p->env_stiffness;
-    p->env.damping = p->env_damping;
-    p->env.exponent = p->env_exponent;
-    p->wall = qb_env_wall(&p->env);
-    p->acc_k = p->acc_p.radius / QB_G0;
-    p->acc_w = 2.0 * pi * p->acc_p.bandwidth_hz;
-    p->grav = p->acc_p.gravity ? 1.0 : 0.0;
-    for (i = 0; i < 4; ++i) /* the streams of qb_sim: noise m, noise s, drift m, drift s */
-        qb_rng_seed(&p->rng[i], (uint64_t)p->seed, (unsigned)i);
+    q = &p->par;
+    memset(q, 0, sizeof *q);
+    q->ts = cfg->period;
+    q->n_samples = INT64_MAX; /* the runner decides when to stop */
+    q->substeps = (int)p->substeps;
+    q->integrator = QB_INTEGRATOR_RK4;
+    q->log_every = 1;
     for (i = 0; i < 2; ++i) {
-        p->J_eff[i] = p->inertia[i] + (i == M ? p->op.inertia : 0.0);
-        p->inv_J[i] = 1.0 / p->J_eff[i];
-        p->inv_vc[i] = 1.0 / p->coulomb_velocity[i];
-        p->th[i] = p->theta0[i];
-        p->om[i] = p->omega0[i];
-        p->af[i] = qb_accel_true_g(p->acc_k, p->grav, p->acc_p.phi0, 0.0, p->th[i]);
-        rc |= qb_actuator_init(&p->act[i], &p->act_p, p->ring[i]);
-        rc |= qb_accel_init(&p->acc[i], &p->acc_p, p->ts, &p->rng[i], &p->rng[2 + i]);
+        q->rotor[i].inertia = p->inertia[i];
+        q->rotor[i].damping = p->damping[i];
+        q->rotor[i].coulomb = p->coulomb[i];
+        q->rotor[i].coulomb_velocity = p->coulomb_velocity[i];
+        q->rotor[i].friction_model = QB_FRICTION_TANH;
+        q->theta0[i] = p->theta0[i];
+        q->omega0[i] = p->omega0[i];
+        q->nominal_inertia[i] = p->inertia[i]; /* (the unused observers need valid values) */
     }
-    rc |= qb_signal_init(&p->motion, &p->op.motion, 0.5 * p->h, p->n_grid, p->motion_tab);
-    if (rc != 0) {
+    q->actuator.delay_samples = (int)p->act_delay;
+    q->actuator.lag_cutoff = 2.0 * pi * p->lag_cutoff_hz;
+    q->actuator.torque_limit = p->torque_limit;
+    q->encoder.q = p->counts_per_rev > 0 ? 2.0 * pi / p->counts_per_rev : 0.0;
+    q->accel.radius = p->acc_radius;
+    q->accel.noise_density_g = p->acc_noise;
+    q->accel.bias_g = p->acc_bias;
+    q->accel.bias_drift_g = p->acc_drift;
+    q->accel.bandwidth_hz = p->acc_bw;
+    q->accel.range_g = p->acc_range;
+    q->accel.adc_bits = (int)p->acc_bits;
+    q->accel.gravity = p->acc_gravity != 0.0;
+    q->accel.phi0 = p->acc_phi0;
+    q->pd_cutoff = q->rfob_cutoff = 1.0; /* unused observers */
+    q->op.stiffness = p->op_stiffness;
+    q->op.damping = p->op_damping;
+    q->op.inertia = p->op_inertia;
+    q->op.damping_intended = p->op_damping_intended;
+    q->op.torque.type = QB_SIGNAL_ZERO;
+    if (p->mo_type == 0) {
+        q->op.motion.type = QB_SIGNAL_SINES;
+        q->op.motion.n_sines = 1;
+        q->op.motion.amplitude[0] = p->mo_amplitude;
+        q->op.motion.omega[0] = 2.0 * pi * p->mo_frequency;
+        q->op.motion.phase[0] = 0.0;
+        q->op.motion.offset = p->mo_offset;
+    } else if (p->mo_type == 1) {
+        q->op.motion.type = QB_SIGNAL_PRESS;
+        q->op.motion.x0 = p->mo_start;
+        q->op.motion.x1 = p->mo_press;
+        q->op.motion.t_approach = p->mo_approach;
+        q->op.motion.t_hold = p->mo_hold;
+        q->op.motion.t_release = p->mo_release;
+        q->op.motion.t_rest = p->mo_rest;
+    } else {
+        q->op.motion.type = QB_SIGNAL_ZERO;
+    }
+    q->env.type = (int)p->env_type;
+    q->env.no_pull = p->env_no_pull != 0.0;
+    q->env.position = p->env_position;
+    q->env.stiffness = p->env_stiffness;
+    q->env.damping = p->env_damping;
+    q->env.exponent = p->env_exponent;
+    q->ctrl.n_states = 0;
+    q->ctrl.n_in = 1;
+    q->ctrl.D = NO_CTRL_D;
+    q->ctrl.L = NO_CTRL_L;
+    q->seed = (uint64_t)p->seed; /* the accelerometer noise streams of qb_sim */
+    len = qb_sim_workspace_len(q);
+    if (len < 0 || len > WORK_LEN) {
+        snprintf(err, err_len, "simulated plant: the settings need %lld doubles of workspace (at most %d)",
+                 (long long)len, WORK_LEN);
+        return -1;
+    }
+    if (qb_sim_init_plant((qb_sim *)&p->state, q, p->work, WORK_LEN) != QB_OK) {
         snprintf(err, err_len, "simulated plant: a block refused its parameters");
         return -1;
     }
-    for (j = 0; j < p->n_grid; ++j) {
-        p->decay[j] = qb_actuator_decay(&p->act_p, j * 0.5 * p->h);
-        p->thi[j] = p->thid[j] = 0.0;
-    }
-    p->k = 0;
     p->open = 1;
     *handle = p;
     return 0;
@@ -497,15 +420,14 @@ static int sim_open(const qb_hw_config *cfg, void **handle, char *err, size_t er
 static int sim_read(void *handle, int64_t t_ns, qb_hw_sample *out)
 {
     sim_plant *p = (sim_plant *)handle;
+    double enc[2], acc[2];
     int i;
     (void)t_ns;
+    qb_sim_plant_sensors((const qb_sim *)&p->state, enc, acc);
     for (i = 0; i < 2; ++i) {
-        if (p->sides & (1u << i)) {
-            out->th[i] = qb_encoder_read(&p->enc_p, p->th[i]);
-            out->acc[i] = qb_accel_read(&p->acc[i], p->af[i]);
-        } else {
-            out->th[i] = out->acc[i] = 0.0;
-        }
+        const int mine = (p->sides & (1u << i)) != 0;
+        out->th[i] = mine ? enc[i] : 0.0;
+        out->acc[i] = mine ? acc[i] : 0.0;
     }
     return 0;
 }
@@ -513,21 +435,12 @@ static int sim_read(void *handle, int64_t t_ns, qb_hw_sample *out)
 static int sim_write(void *handle, int64_t t_ns, const double tau[2])
 {
     sim_plant *p = (sim_plant *)handle;
+    double cmd[2];
     int i;
     (void)t_ns;
-    if (p->op.motion.type != QB_SIGNAL_ZERO && (p->sides & QB_HW_SIDE_MASTER))
-        qb_signal_fill(&p->motion, (double)p->k * p->ts, p->thi, p->thid);
-    for (i = 0; i < 2; ++i) {
-        if (!(p->sides & (1u << i)))
-            continue;
-        (void)qb_actuator_command(&p->act[i], tau[i]);
-        integrate(i);
-        qb_actuator_advance(&p->act[i], p->decay[p->n_grid - 1]);
-        if (!(fabs(p->th[i]) + fabs(p->om[i]) <= 1e300))
-            return -2; /* diverged */
-    }
-    p->k += 1;
-    return 0;
+    for (i = 0; i < 2; ++i) /* a side this process does not drive gets no torque */
+        cmd[i] = (p->sides & (1u << i)) ? tau[i] : 0.0;
+    return qb_sim_plant_step((qb_sim *)&p->state, cmd) == QB_OK ? 0 : -2; /* -2: diverged */
 }
 
 static void sim_close(void *handle)

@@ -163,6 +163,14 @@ static void sample(qb_sim *s)
     const qb_sim_params *p = s->p;
     const double t = (double)s->k * p->ts;
     int i;
+    if (s->run_flags & QBSIM_RUN_PLANT_ONLY) { /* the sensors; the commands come from outside */
+        for (i = 0; i < 2; ++i) {
+            s->enc[i] = qb_encoder_read(&p->encoder, s->th[i]);
+            s->acc_meas[i] = p->accel.absent ? 0.0 : qb_accel_read(&s->acc[i], s->af[i]);
+        }
+        qbsim_operator_signals(s, t);
+        return;
+    }
     for (i = 0; i < 2; ++i) {
         s->enc[i] = qb_encoder_read(&p->encoder, s->th[i]);
         s->acc_meas[i] = p->accel.absent ? 0.0 : qb_accel_read(&s->acc[i], s->af[i]);
@@ -294,6 +302,38 @@ int qbsim_init_opts(qb_sim *s, const qb_sim_params *p, double *work, int64_t wor
     qbsim_press_poly_init(s);
     sample(s);
     return QB_OK;
+}
+
+int qb_sim_init_plant(qb_sim *s, const qb_sim_params *p, double *work, int64_t work_len)
+{
+    const int rc = qbsim_init_opts(s, p, work, work_len, QBSIM_RUN_PLANT_ONLY);
+    if (rc == QB_OK) { /* the sampled part's outputs are not computed in this mode */
+        int i;
+        for (i = 0; i < 2; ++i)
+            s->v_est[i] = s->tau_fb[i] = s->tau_ff[i] = s->tau_cmd[i] = s->rfob_est[i] = 0.0;
+    }
+    return rc;
+}
+
+int qb_sim_plant_step(qb_sim *s, const double tau[2])
+{
+    int i;
+    if (s == NULL || tau == NULL || !(s->run_flags & QBSIM_RUN_PLANT_ONLY))
+        return QB_EINVAL;
+    for (i = 0; i < 2; ++i) {
+        s->tau_cmd[i] = tau[i];
+        (void)qb_actuator_command(&s->act[i], tau[i]);
+    }
+    return qb_sim_step(s);
+}
+
+void qb_sim_plant_sensors(const qb_sim *s, double enc[2], double acc[2])
+{
+    int i;
+    for (i = 0; i < 2; ++i) {
+        enc[i] = s->enc[i];
+        acc[i] = s->acc_meas[i];
+    }
 }
 
 int qb_sim_step(qb_sim *s)

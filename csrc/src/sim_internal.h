@@ -352,6 +352,9 @@ static inline void master_period(const qb_sim_linperiod *Lm, double thm, double 
 enum { QBSIM_RUN_FORCE_GENERAL = 1u };
 /* Flags this core knows (qbsim_run_opts refuses others with QB_EINVAL). */
 #define QBSIM_RUN_KNOWN_FLAGS 1u
+/* Set by qb_sim_init_plant (sim.h, not a flag of qbsim_run_opts): the plant alone, its
+ * drive commands from qb_sim_plant_step; the sampled part reads the sensors only. */
+#define QBSIM_RUN_PLANT_ONLY 0x100u
 
 /* sim.c: qb_sim_init with QBSIM_RUN_* flags (qb_sim_init: flags 0). */
 QBSIM_INTERNAL int qbsim_init_opts(qb_sim *s, const qb_sim_params *p, double *work, int64_t work_len,

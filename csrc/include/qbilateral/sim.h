@@ -202,6 +202,27 @@ int qb_sim_run_chunk(qb_sim *s, double *out, int64_t max_rows, int64_t *rows_don
 int64_t qb_sim_samples_done(const qb_sim *s);
 /** The QB_SIM_N_STATS counters of qb_sim_run_stats for the run so far (stats not NULL). */
 void qb_sim_stats(const qb_sim *s, int64_t *stats);
+/*
+ * The plant alone (a hardware-in-the-loop stand-in, csrc/rt/hw_sim.c): the same rotors,
+ * drives, sensors, operator, environment and integrator as qb_sim_run, with the drive
+ * commands given from outside instead of by the sampled controller.  qb_sim_init_plant()
+ * is qb_sim_init() without the controller, feed-forward and observers (p->ctrl must still
+ * be valid; its output is not used; n_samples bounds the periods qb_sim_plant_step may
+ * run).  Each period: qb_sim_plant_sensors() reads the sensors of sample k (encoder angles
+ * [rad], accelerometers [rad/s^2], as the controller would), then qb_sim_plant_step()
+ * commands the drives with tau[0] (master), tau[1] (slave) [N m] through their delay,
+ * saturation and lag, integrates [t_k, t_k+1] and reads sample k+1.  A plant-only run
+ * equals qb_sim_run bit for bit when tau is the command qb_sim_run's controller computed
+ * (csrc/tests/test_sim_plant_step.c).  Allocates nothing.
+ */
+/** qb_sim_init for a plant-only run; QB_OK or a QB_E* code. */
+int qb_sim_init_plant(qb_sim *s, const qb_sim_params *p, double *work, int64_t work_len);
+/** Command the drives with tau [N m] and integrate one period; QB_OK, QB_EDIVERGED,
+ *  QB_ESTEPS, or QB_EINVAL (NULL arguments, or s not initialized by qb_sim_init_plant). */
+int qb_sim_plant_step(qb_sim *s, const double tau[2]);
+/** The sensors of the current sample: encoder angles enc [rad] and accelerometer readings
+ *  acc [rad/s^2] (0 with accel.absent) of the master [0] and the slave [1]. */
+void qb_sim_plant_sensors(const qb_sim *s, double enc[2], double acc[2]);
 /** Name of logged signal i (NULL when out of range). */
 const char *qb_sim_signal_name(int i);
 /** sizeof of the parameter structs, for binding checks: [sim, rotor, actuator, encoder, accel,
