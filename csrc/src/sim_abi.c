@@ -150,6 +150,7 @@ static const qb_abi_const ABI_CONSTS[] = {
     ABI_CONST(QB_ENV_NONE),
     ABI_CONST(QB_ENV_KELVIN_VOIGT),
     ABI_CONST(QB_ENV_HUNT_CROSSLEY),
+    ABI_CONST(QB_ENV_N_TYPES), /* so that a kind added in C and not in Python is seen */
     ABI_CONST(QB_FRICTION_TANH),
     ABI_CONST(QB_FRICTION_LINEAR_SATURATED),
 };

@@ -79,6 +79,9 @@ def test_perturbed_constants_and_signal_names_are_refused(described):
     wrong = {**N.mirrored_constants(), "QB_ENV_HUNT_CROSSLEY": 3}
     with pytest.raises(N.NativeLibraryError, match=r"constant QB_ENV_HUNT_CROSSLEY: library 2, Python 3"):
         N.check_mirror(fields, consts, names, constants=wrong)
+    # an environment kind the core has and the binding does not (QB_ENV_N_TYPES counts them)
+    with pytest.raises(N.NativeLibraryError, match=r"constant QB_ENV_N_TYPES: library 4, Python 3"):
+        N.check_mirror(fields, {**consts, "QB_ENV_N_TYPES": 4}, names)
     fewer = {k: v for k, v in N.mirrored_constants().items() if k != "QB_FRICTION_LINEAR_SATURATED"}
     with pytest.raises(N.NativeLibraryError, match=r"constant QB_FRICTION_LINEAR_SATURATED = 1: not mirrored"):
         N.check_mirror(fields, consts, names, constants=fewer)

@@ -235,6 +235,7 @@ def mirrored_constants() -> dict:
          "QB_SIGNAL_MAX_SINES": MAX_SINES, "QB_PLANT_MAX_STATES": PLANT_MAX_STATES}  # fmt: skip
     for prefix, enum in (("INTEGRATOR", INTEGRATOR), ("SIGNAL", SIGNAL), ("ENV", ENV), ("FRICTION", FRICTION)):
         c.update({f"QB_{prefix}_{name.upper()}": value for name, value in enum.items()})
+    c["QB_ENV_N_TYPES"] = len(ENV)  # every environment kind of the core is mirrored
     return c
 
 
