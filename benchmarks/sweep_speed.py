@@ -128,13 +128,10 @@ def main(argv=None) -> int:
         t_loc, _ = best(lambda: _sweep(*fresh("local")))
         print(f"  local executor ({cores} processes):       {args.points / t_loc:8.1f} points/s  {t_seq / t_loc:.2f}x sequential (goal >= 1.8x on 2 cores)")
         if args.dask_workers:
-            import logging
-
-            from distributed import LocalCluster
+            from qbilateral.sweep.executors import local_cluster
 
             t0 = time.perf_counter()
-            cluster = LocalCluster(n_workers=args.dask_workers, threads_per_worker=1, processes=True,
-                                   dashboard_address=":0", silence_logs=logging.ERROR)  # fmt: skip
+            cluster = local_cluster(args.dask_workers)  # the cluster --dask-local starts
             try:
                 warm = _write(tmp, "warm.toml", _spec(2 * args.dask_workers, 900_000))
                 _sweep(warm, tmp / "warm", scheduler=cluster.scheduler_address)  # the workers import qbilateral

@@ -2,6 +2,7 @@
 worker processes and on a real Dask LocalCluster; a worker running another version is
 refused at connect."""
 
+import os
 import sys
 
 import pytest
@@ -114,3 +115,22 @@ def test_a_worker_lost_mid_sweep_has_its_chunk_rerun_never_twice(tmp_path, clust
     assert t["point"] == list(range(24))  # every point once
     ref = run_sweep(spec, tmp_path / "ref", workers=1, report=False)
     assert ref.computed == 24 and rows(tmp_path / "ref") == t
+
+
+def test_local_cluster_workers_run_without_malloc_trim_threshold(monkeypatch):
+    """--dask-local's workers do not get Dask's MALLOC_TRIM_THRESHOLD_ (it fixes glibc's mmap
+    threshold, and every point's log is then page-faulted in anew: ~60 % more CPU per
+    point); the rest of Dask's worker environment (one BLAS thread) is kept.  (A cluster of
+    Dask's defaults started earlier in this process leaves the variable in os.environ,
+    where any child inherits it: removed for this test.)"""
+    import dask
+    import distributed
+
+    from qbilateral.sweep.executors import local_cluster
+
+    monkeypatch.delenv("MALLOC_TRIM_THRESHOLD_", raising=False)
+    assert "MALLOC_TRIM_THRESHOLD_" in dask.config.get("distributed.nanny.pre-spawn-environ")  # what Dask would set
+    with local_cluster(1) as cluster, distributed.Client(cluster.scheduler_address) as client:
+        env = client.run(lambda: {k: os.environ.get(k) for k in ("MALLOC_TRIM_THRESHOLD_", "OPENBLAS_NUM_THREADS")})
+    (worker_env,) = env.values()
+    assert worker_env == {"MALLOC_TRIM_THRESHOLD_": None, "OPENBLAS_NUM_THREADS": "1"}

@@ -23,7 +23,7 @@ import os
 from .._errors import ParameterError
 from . import evaluate
 
-__all__ = ["SequentialExecutor", "LocalExecutor", "DaskExecutor", "default_workers", "make_executor", "check_executor_options"]
+__all__ = ["SequentialExecutor", "LocalExecutor", "DaskExecutor", "default_workers", "local_cluster", "make_executor", "check_executor_options"]
 
 #: retries of a Dask task whose worker was lost (the chunk is computed again elsewhere)
 DASK_RETRIES = 3
@@ -83,24 +83,48 @@ class LocalExecutor:
         self.pool.join()
 
 
+def local_cluster(n_workers: int, **kwargs):
+    """A Dask ``LocalCluster`` of ``n_workers`` one-thread worker processes for sweeps
+    (``--dask-local``; the benchmark starts its cluster here too).
+
+    The workers' environment is Dask's ``distributed.nanny.pre-spawn-environ`` without
+    ``MALLOC_TRIM_THRESHOLD_``.  Dask sets that variable so that workers hand freed memory
+    back to the system; but setting it also fixes glibc's mmap threshold at 128 kB, so every
+    point's log buffers (a 10 s run: ~10 MB) are mapped fresh and page-faulted in, and
+    freed back, point after point: measured on the reference problem, 34-38 ms of CPU per
+    point in a worker against 22 ms in this process, which is most of what a 2-worker
+    cluster lost against the local executor.  A sweep worker's memory stays bounded by its
+    chunk either way.  For a cluster of your own (``--scheduler``), start its workers with
+    that variable unset for the same speed (docs/sweep.md).  ``kwargs`` go to LocalCluster.
+    """
+    import logging
+
+    import dask
+    import distributed
+
+    opts = {"threads_per_worker": 1, "processes": True, "dashboard_address": ":0", "silence_logs": logging.ERROR, **kwargs}
+    # None removes a variable from Dask's list (its documented way); the nannies read the
+    # list when they are made, here, and keep it for a restarted worker.  A variable already
+    # in this process's environment is inherited all the same (the user's choice, or left
+    # behind by an earlier cluster of Dask's defaults: its nannies set it here)
+    with dask.config.set({"distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None}):
+        return distributed.LocalCluster(n_workers=n_workers, **opts)
+
+
 class DaskExecutor:
     """A Dask distributed cluster (see the module docstring)."""
 
     name = "dask"
 
     def __init__(self, ctx: dict, scheduler: str | None = None, local_workers: int | None = None):
-        import logging
-
         try:
-            from distributed import Client, LocalCluster
+            from distributed import Client
         except ImportError:  # pragma: no cover (the package is a dependency of the sweep extra)
             raise ParameterError("scheduler", scheduler, "a Dask cluster, which needs the 'distributed' package installed") from None
         self.cluster = None
         self.option = "dask-local" if scheduler is None else "scheduler"
         if scheduler is None:
-            self.cluster = LocalCluster(
-                n_workers=local_workers, threads_per_worker=1, processes=True, dashboard_address=":0", silence_logs=logging.ERROR
-            )
+            self.cluster = local_cluster(local_workers)
             address = self.cluster.scheduler_address
         else:
             address = scheduler
