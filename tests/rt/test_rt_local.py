@@ -58,17 +58,13 @@ def test_local_run_stats_and_tracking(tmp_path, coefs):
     assert t["rms_error"] < 0.01 * t["rms_master"], t
 
 
-Q = 2 * np.pi / 2**20  # one count of the default encoder [rad]
-
-
 @pytest.mark.parametrize("preset,env,tol_th,tol_tau", [("2ch-miso", "none", 0.0, 0.0),
-                                                       ("2ch-mimo-divided", "kelvin_voigt", 4 * Q, 1e-3)])
+                                                       ("2ch-mimo-divided", "kelvin_voigt", 0.0, 0.0)])
 def test_simulated_plant_matches_offline_simulation(tmp_path, coefs, preset, env, tol_th, tol_tau):
     """The runner's plant and controller against qbilateral.sim on the same scenario (no
-    accelerometer noise): 2ch-miso out of contact reproduces the encoder readings and
-    torques exactly; 2ch-mimo-divided hitting a wall at 0.1 rad agrees within a few
-    encoder counts and 0.1 % in torque (the runner does not split sub-steps at contact, and integrates the
-    accelerometer filter by RK4)."""
+    accelerometer noise): the encoder readings and torques are the same, bit for bit, for
+    2ch-miso out of contact and for 2ch-mimo-divided hitting a wall at 0.1 rad (the runner's
+    `--hw sim` is the simulator's own plant and integrator, the split at contact included)."""
     from qbilateral.sim import ScenarioConfig, simulate
 
     trace = tmp_path / "trace.csv"

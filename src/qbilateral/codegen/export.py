@@ -652,7 +652,10 @@ def _discrete_matrices(design) -> tuple[dict, float]:
     ts = float(sys.dt)
     if not 1e-9 <= ts <= 1e3:  # also keeps every limit * ts of the safety block a normal number
         raise ParameterError("ts", ts, "a sample time in [1e-09, 1000] s")
-    return {"A": A, "B": B, "C": -C, "D": -D}, ts
+    from ..sim._native import applied_output_matrices  # u = -C y, the sign applied in one place
+
+    Cu, Du = applied_output_matrices(C, D)
+    return {"A": A, "B": B, "C": Cu, "D": Du}, ts
 
 
 def export_c(
