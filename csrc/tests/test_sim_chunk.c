@@ -9,72 +9,22 @@
 
 #include "qbilateral/sim.h"
 
+#include "test_scenario.h" /* the closed loop every C test of the core runs */
 #include "test_support.h" /* the allocation counter and CHECK */
 
 #define N_SAMPLES 1003 /* not a multiple of log_every = 10: three trailing unlogged periods */
 #define MAX_ROWS 1003
 #define WORK_LEN 8192
 
-static const double A[4] = {0.9, 0.05, -0.02, 0.8}, B[2] = {1.0, 0.5};
-static const double C[4] = {-0.3, 0.1, 0.3, -0.1}, D[2] = {-2.0, 2.0};
-static const double L[4] = {0.0, 0.0, 1.0, -1.0};
 static double work[WORK_LEN];
 static double whole[QB_LOG_N_SIGNALS * MAX_ROWS], chunked[QB_LOG_N_SIGNALS * MAX_ROWS];
 static double chunk[QB_LOG_N_SIGNALS * MAX_ROWS];
 
 static void params(qb_sim_params *p, int integrator, int64_t log_every)
 {
-    memset(p, 0, sizeof *p);
-    p->ts = 200e-6;
-    p->n_samples = N_SAMPLES;
-    p->substeps = 10;
-    p->integrator = integrator;
-    p->log_every = log_every;
-    p->rtol = 1e-8;
-    p->atol = 1e-10;
-    p->rotor[0].inertia = p->rotor[1].inertia = 5.1e-5;
-    p->rotor[0].damping = p->rotor[1].damping = 1.77e-4;
-    p->rotor[0].coulomb = p->rotor[1].coulomb = 5e-3;
-    p->rotor[0].coulomb_velocity = p->rotor[1].coulomb_velocity = 1e-3;
-    p->actuator.delay_samples = 1;
-    p->actuator.lag_cutoff = 2 * 3.141592653589793 * 1500.0;
-    p->actuator.torque_limit = 2.23;
-    p->encoder.q = 2 * 3.141592653589793 / 12000.0;
-    p->accel.radius = 0.05;
-    p->accel.noise_density_g = 110e-6;
-    p->accel.bias_drift_g = 1e-4;
-    p->accel.bandwidth_hz = 2500.0;
-    p->accel.range_g = 1.7;
-    p->accel.adc_bits = 12;
-    p->ff_coulomb = 4e-3;
-    p->pd_cutoff = 2000.0;
-    p->op.stiffness = 2.0;
-    p->op.damping = 0.05;
-    p->op.damping_intended = 1.0;
-    p->op.motion.type = QB_SIGNAL_PRESS;
-    p->op.motion.x1 = 0.3;
-    p->op.motion.t_approach = 0.05;
-    p->op.motion.t_hold = 0.05;
-    p->op.motion.t_release = 0.05;
-    p->op.motion.t_rest = 0.01;
-    p->env.type = QB_ENV_KELVIN_VOIGT;
-    p->env.no_pull = 1;
-    p->env.position = 0.05;
-    p->env.stiffness = 1e4;
-    p->env.damping = 0.05;
+    test_scenario(p, integrator, N_SAMPLES, log_every);
     p->link.delay_samples = 3; /* two controller instances, the channels and their PRNG */
     p->link.loss_probability = 0.1;
-    p->rfob_cutoff = 700.0;
-    p->nominal_inertia[0] = p->nominal_inertia[1] = 5.1e-5;
-    p->nominal_damping[0] = p->nominal_damping[1] = 1.77e-4;
-    p->ctrl.n_states = 2;
-    p->ctrl.n_in = 1;
-    p->ctrl.A = A;
-    p->ctrl.B = B;
-    p->ctrl.C = C;
-    p->ctrl.D = D;
-    p->ctrl.L = L;
-    p->seed = 5;
 }
 
 /* The run in chunks of `size` rows, each chunk copied into chunked[] at its place (the

@@ -19,57 +19,29 @@
 #include "qbilateral/sim.h"
 
 #include "../src/sim_internal.h"
+#include "test_scenario.h" /* the closed loop every C test of the core runs */
 #include "test_support.h" /* CHECK, the allocation counter */
 
 #define N_SAMPLES 2000
 #define WORK_LEN 8192
 
-static const double A[4] = {0.9, 0.05, -0.02, 0.8}, B[2] = {1.0, 0.5};
-static const double C[4] = {-0.3, 0.1, 0.3, -0.1}, D[2] = {-2.0, 2.0};
-static const double L[4] = {0.0, 0.0, 1.0, -1.0};
 static double work[WORK_LEN];
 
-/* Frictionless rotors, a press cycle into a Kelvin-Voigt wall (contacts and releases). */
+/* Frictionless rotors, a press cycle into a Kelvin-Voigt wall (contacts and releases):
+ * the shared scenario without what a linear fast path does not need (friction, delays,
+ * noise, the no-pull clamp), so that the allowlist's answer is the linear maps. */
 static void params(qb_sim_params *p)
 {
-    memset(p, 0, sizeof *p);
-    p->ts = 200e-6;
-    p->n_samples = N_SAMPLES;
-    p->substeps = 10;
-    p->integrator = QB_INTEGRATOR_RK4;
-    p->log_every = 1;
-    p->rotor[0].inertia = p->rotor[1].inertia = 5.1e-5;
-    p->rotor[0].damping = p->rotor[1].damping = 1.77e-4;
-    p->rotor[0].coulomb_velocity = p->rotor[1].coulomb_velocity = 1e-3;
-    p->actuator.lag_cutoff = 2 * 3.141592653589793 * 1500.0;
-    p->actuator.torque_limit = 2.23;
-    p->encoder.q = 2 * 3.141592653589793 / 12000.0;
-    p->accel.radius = 0.05;
-    p->accel.bandwidth_hz = 2500.0;
-    p->accel.range_g = 1.7;
-    p->accel.adc_bits = 12;
-    p->pd_cutoff = 2000.0;
-    p->op.stiffness = 2.0;
-    p->op.damping = 0.05;
-    p->op.motion.type = QB_SIGNAL_PRESS;
-    p->op.motion.x1 = 0.3;
-    p->op.motion.t_approach = 0.1;
-    p->op.motion.t_hold = 0.1;
-    p->op.motion.t_release = 0.1;
+    test_scenario(p, QB_INTEGRATOR_RK4, N_SAMPLES, 1);
+    p->rotor[0].coulomb = p->rotor[1].coulomb = 0.0;
+    p->actuator.delay_samples = 0;
+    p->accel.noise_density_g = p->accel.bias_drift_g = 0.0;
+    p->ff_coulomb = 0.0;
+    p->op.damping_intended = 0.0;
+    p->op.motion.t_approach = p->op.motion.t_hold = p->op.motion.t_release = 0.1;
     p->op.motion.t_rest = 0.05;
-    p->env.type = QB_ENV_KELVIN_VOIGT;
-    p->env.position = 0.05;
-    p->env.stiffness = 1e4;
-    p->env.damping = 0.05;
-    p->rfob_cutoff = 700.0;
-    p->nominal_inertia[0] = p->nominal_inertia[1] = 5.1e-5;
-    p->ctrl.n_states = 2;
-    p->ctrl.n_in = 1;
-    p->ctrl.A = A;
-    p->ctrl.B = B;
-    p->ctrl.C = C;
-    p->ctrl.D = D;
-    p->ctrl.L = L;
+    p->env.no_pull = 0;
+    p->nominal_damping[0] = p->nominal_damping[1] = 0.0;
 }
 
 static void test_allowlist(void)
