@@ -144,6 +144,56 @@ void qb_signal_eval(qb_signal *s, double t, double *x, double *dx)
     }
 }
 
+/* PRESS: the first join after t.  The cycle index from floor(t / P) may be off by one
+ * where t is a multiple of P up to rounding, so the joins of the cycles around it are all
+ * tried, in increasing order, against t itself (no phase subtraction that could round a
+ * join onto the wrong side of t). */
+static double press_next_kink(const qb_signal *s, double t)
+{
+    const qb_signal_params *p = s->p;
+    const double P = s->period;
+    const double b[4] = {p->t_approach, p->t_approach + p->t_hold,
+                         p->t_approach + p->t_hold + p->t_release, P};
+    const double c0 = floor(t / P) - 1.0;
+    int c, i;
+    for (c = 0; c < 3; ++c)
+        for (i = 0; i < 4; ++i) {
+            const double tj = (c0 + c) * P + b[i];
+            if (tj > t)
+                return tj;
+        }
+    return HUGE_VAL; /* not reached for finite t */
+}
+
+/* SERIES: the first t_j > t (binary search over the strictly increasing t_j). */
+static double series_next_kink(const qb_signal_params *p, double t)
+{
+    const double *T = p->series_t;
+    int64_t lo = 0, hi = p->series_n; /* the answer's index is in [lo, hi] */
+    if (p->series_n == 1) /* a constant */
+        return HUGE_VAL;
+    while (lo < hi) {
+        const int64_t mid = lo + (hi - lo) / 2;
+        if (T[mid] > t)
+            hi = mid;
+        else
+            lo = mid + 1;
+    }
+    return lo < p->series_n ? T[lo] : HUGE_VAL;
+}
+
+double qb_signal_next_kink(const qb_signal *s, double t)
+{
+    switch (s->p->type) {
+    case QB_SIGNAL_PRESS:
+        return press_next_kink(s, t);
+    case QB_SIGNAL_SERIES:
+        return series_next_kink(s->p, t);
+    default:
+        return HUGE_VAL;
+    }
+}
+
 void qb_signal_phasors(const qb_signal *s, double t0, double *s0, double *c0)
 {
     const qb_signal_params *p = s->p;

@@ -4,7 +4,10 @@
  *   - the wall crossing th_contact = th_w (the Kelvin-Voigt force jumps by De om there);
  *   - the no-pull force zero (f = 0 inside the contact, where max(f, 0) has its kink);
  *   - the saturated-linear friction's region changes |v| = v_c;
- *   - the ZOH sample instants: every period [t_k, t_k+1] ends a step (the command jumps).
+ *   - the ZOH sample instants: every period [t_k, t_k+1] ends a step (the command jumps);
+ *   - the operator's input's non-smooth points inside a period (the press cycle's segment
+ *     joins, a CSV torque's samples: qb_signal_next_kink): known in advance, so they are
+ *     step ends, like the sample instants (no root finding), counted with the events.
  * The two sides are independent inside a period (they are coupled only through the sampled
  * controller), so each side is integrated on its own with its own step size.  Inside a step
  * every mode (contact, clamp, friction region) is held, so the right-hand side is smooth
@@ -237,6 +240,24 @@ static void flip(const qb_sim *s, int side, int *mode, int m, int nv, const doub
     }
 }
 
+/* The master's next input join after t (from t_k), or T or more when the period has no
+ * further one: the first non-smooth point of the signals that reach the operator's torque
+ * (the motion only through Kh, Dh).  A join within 1e-12 T of t or of T is taken as passed
+ * or as the sample instant (a step of that length would be rounding). */
+static double next_join(qb_sim *s, int side, double t, double T)
+{
+    const qb_operator_params *op = &s->p->op;
+    const double tk = (double)s->k * s->p->ts, eps = 1e-12 * T;
+    double tj = HUGE_VAL;
+    if (side != M)
+        return tj;
+    if (op->motion.type != QB_SIGNAL_ZERO && (op->stiffness != 0.0 || op->damping != 0.0))
+        tj = fmin(tj, qb_signal_next_kink(&s->motion, tk + t + eps) - tk);
+    if (op->torque.type != QB_SIGNAL_ZERO)
+        tj = fmin(tj, qb_signal_next_kink(&s->torque, tk + t + eps) - tk);
+    return tj < T - eps ? tj : HUGE_VAL;
+}
+
 static double grow(double err)
 {
     if (err == 0.0)
@@ -252,10 +273,11 @@ static int side_period(qb_sim *s, int side)
     double X[NX], Y[NX], K[7][NX], t = 0.0, h = s->ode_h[side];
     int *mode = s->ode_mode[side], have_k1 = 0, n_ev = 0, rejected = 0, rc = 0;
     int64_t *count = s->n_ode[side], n_steps = 0;
+    double t_join = next_join(s, side, 0.0, T);
     memcpy(X, s->ode_x[side], sizeof X);
     while (t < T) {
         double hh = h, err;
-        int last = 0, nat[N_MODES], first = -1, m;
+        int last = 0, at_join = 0, nat[N_MODES], first = -1, m;
         double u_first = 2.0;
         if (!have_k1) {
             side_rhs(s, side, mode, t, X, K[0]);
@@ -264,6 +286,11 @@ static int side_period(qb_sim *s, int side)
         if (t + hh >= T * (1.0 - 1e-12)) { /* the sample instant ends the step */
             hh = T - t;
             last = 1;
+        }
+        if (t_join < T && t + hh >= t_join - 1e-12 * T) { /* so does an input join */
+            hh = t_join - t;
+            last = 0;
+            at_join = 1;
         }
         err = dp_step(s, side, mode, t, hh, X, K, Y);
         ++count[0];
@@ -337,10 +364,17 @@ static int side_period(qb_sim *s, int side)
                     hs = hn;
                 }
                 memcpy(X, Y, sizeof(double) * (size_t)N);
-                t = (last && hs >= hh) ? T : t + hs;
+                if (hs >= hh && (last || at_join)) /* the event is the step's end */
+                    t = last ? T : t_join;
+                else
+                    t = t + hs;
             }
             flip(s, side, mode, first, nat[first], X);
             have_k1 = 0;
+            if (t >= t_join) {
+                ++count[2];
+                t_join = next_join(s, side, t, T);
+            }
             continue;
         }
         memcpy(X, Y, sizeof(double) * (size_t)N);
@@ -349,8 +383,15 @@ static int side_period(qb_sim *s, int side)
             memcpy(mode, nat, sizeof nat);
             have_k1 = 0;
         }
-        t = last ? T : t + hh;
-        if (!last || hh >= h) /* a step cut short by the sample instant keeps its proposal */
+        t = last ? T : (at_join ? t_join : t + hh);
+        if (at_join) {
+            /* a join: the input's derivative jumps there, so the FSAL stage (evaluated at
+             * the join from the step's side) is not the next step's first stage in general */
+            ++count[2];
+            have_k1 = 0;
+            t_join = next_join(s, side, t, T);
+        }
+        if (!(last || at_join) || hh >= h) /* a step cut short by a step end keeps its proposal */
             h = hh * (rejected ? fmin(1.0, grow(err)) : grow(err));
         h = fmin(fmax(h, hmin), T);
         rejected = 0;

@@ -16,6 +16,11 @@
  *   SERIES  piecewise-linear through (t_j, x_j) (t_j strictly increasing), held constant
  *           outside [t_0, t_last]; x' is the slope of the segment.
  *
+ * Non-smooth points (qb_signal_next_kink): PRESS at the segment joins k P + {T1, T1 + T2,
+ * T1 + T2 + T3, P} (P the period; S''' jumps there: x is C2); SERIES at every t_j (the
+ * slope jumps; at t_0 and t_last the hold begins or ends); ZERO and SINES have none.  An
+ * error-controlled integrator makes them step ends (docs/sim.md "Integrators").
+ *
  * Fast path: the integrators need x at the fixed grid t_k + j dtau (j < n_grid) of every
  * sample.  For SINES, qb_signal_fill() uses sin(a + b) = sin a cos b + cos a sin b with
  * cos/sin(w_i j dtau) tabulated once (caller-owned table), so one sin/cos pair per
@@ -63,6 +68,9 @@ void qb_signal_eval(qb_signal *s, double t, double *x, double *dx);
 /** PRESS: x(t) and x'(t) at the cycle phase tc in [0, period) (what qb_signal_eval takes
  *  after reducing t modulo the period). */
 void qb_signal_press_at(const qb_signal_params *p, double tc, double *x, double *dx);
+/** The first time > t [s] at which x(t) is not smooth (above), or +HUGE_VAL when there is
+ *  none.  SERIES: a binary search (O(log n)); PRESS: O(1).  No state is changed. */
+double qb_signal_next_kink(const qb_signal *s, double t);
 /** x, x' at t0 + j dtau for j < n_grid. */
 void qb_signal_fill(qb_signal *s, double t0, double *x, double *dx);
 /** SINES only, the two halves of qb_signal_fill: the phasors s0_i = A_i sin(w_i t0 + phi_i),
