@@ -59,10 +59,21 @@ static int valid_signal(const qb_signal_params *g)
     return g->type >= QB_SIGNAL_ZERO && g->type <= QB_SIGNAL_SERIES;
 }
 
+/* The log_mask with every signal for 0 (sim.h), or 0 when it names no signal of the core. */
+static uint64_t log_mask_of(const qb_sim_params *p)
+{
+    const uint64_t all = ((uint64_t)1 << QB_LOG_N_SIGNALS) - 1u;
+    if (p->log_mask == 0u)
+        return all;
+    return (p->log_mask & ~all) != 0u ? 0u : p->log_mask;
+}
+
 static int valid_params(const qb_sim_params *p)
 {
     int i;
     if (p == NULL || !(p->ts > 0.0) || p->n_samples < 1 || p->substeps < 1 || p->log_every < 1)
+        return 0;
+    if (log_mask_of(p) == 0u)
         return 0;
     if (p->integrator != QB_INTEGRATOR_RK4 && p->integrator != QB_INTEGRATOR_SEMI_IMPLICIT_EULER &&
         p->integrator != QB_INTEGRATOR_ADAPTIVE)
@@ -112,34 +123,92 @@ int64_t qb_sim_workspace_len(const qb_sim_params *p)
 
 int64_t qb_sim_n_rows(const qb_sim_params *p) { return p->n_samples / p->log_every; }
 
+int qb_sim_n_logged(const qb_sim_params *p)
+{
+    const uint64_t m = p == NULL ? 0u : log_mask_of(p);
+    int i, n = 0;
+    for (i = 0; i < QB_LOG_N_SIGNALS; ++i)
+        n += (int)((m >> i) & 1u);
+    return m == 0u ? QB_EINVAL : n;
+}
+
+/* 1 when something reads the accelerometers (sim.h step 4): a controller row with a
+ * non-zero acc weight, a logged acc_meas_* signal, or a plant-only caller (its own
+ * controller reads qb_sim_plant_sensors).  Otherwise the core does not simulate them: the
+ * controller's sum L z gets 0 * 0 instead of 0 * acc (+0 either way), and their noise
+ * streams (QB_RNG_ACC_*) feed nothing else, so every other signal is unchanged bit for bit. */
+static int accel_read(const qb_sim_params *p, unsigned flags)
+{
+    const uint64_t m = log_mask_of(p);
+    int i;
+    if (p->accel.absent)
+        return 0;
+    if ((flags & QBSIM_RUN_PLANT_ONLY) || ((m >> QB_LOG_ACC_MEAS_M) & 1u) || ((m >> QB_LOG_ACC_MEAS_S) & 1u))
+        return 1;
+    for (i = 0; i < p->ctrl.n_in; ++i)
+        if (p->ctrl.L[i * 4 + 0] != 0.0 || p->ctrl.L[i * 4 + 1] != 0.0)
+            return 1;
+    return 0;
+}
+
 /* ------------------------------------------------------- semi-implicit Euler ---- */
 
 /* Semi-implicit (symplectic) Euler, exactly as the reference problem: every input at the
- * sub-step's start, om first, then th with the new om.  The accelerometer filter takes the
- * exact one-pole update with the sub-step's acceleration. */
-static void integrate_sie(qb_sim *s)
+ * sub-step's start, om first, then th with the new om:
+ *   om += h (tau - tau_reac - B om) / J;  th += h om
+ * (the expression's order is the contract: h num / J is (h num) / J, a division).  The
+ * accelerometer filter takes the exact one-pole update with the sub-step's acceleration
+ * num / J, when the accelerometers are simulated (acc: s->acc_on; otherwise the filter
+ * feeds nothing and is not run).  The operator's signals are on the grid of spacing h
+ * (point i at the start of sub-step i, qbsim_init_opts), the drive's decay on the half
+ * grid (point 2i).  The state is kept in locals over the period, so that the loop stores
+ * nothing and the compiler keeps the parameters in registers; both sides in one loop, so
+ * that their two dependency chains (one division each) overlap. */
+static inline void sie_period(qb_sim *s, const int acc, const int fric)
 {
     const qb_sim_params *p = s->p;
-    const double h = s->h;
-    int i, side;
+    const double h = s->h, Jm = s->J_eff[M], Js = s->J_eff[S], wall = s->wall;
+    const double gain = s->sie_acc_gain, acc_k = s->acc_k, grav = s->grav, phi0 = s->phi0;
+    const double *decay = s->decay, *thi = s->thi, *thid = s->thid, *tauh = s->tauh;
+    double thm = s->th[M], omm = s->om[M], afm = s->af[M];
+    double ths = s->th[S], oms = s->om[S], afs = s->af[S];
+    int i;
     for (i = 0; i < s->n_sub; ++i) {
-        const int j = 2 * i;
-        for (side = 0; side < 2; ++side) {
-            const double th = s->th[side], om = s->om[side];
-            const double tau = applied(&s->act[side], s->decay, j);
-            double tr, num, thdd;
-            if (side == M)
-                tr = -qb_operator_torque(&p->op, th, om, s->thi[j], s->thid[j], s->tauh[j]);
-            else
-                tr = th > s->wall ? qb_env_torque(&p->env, th, om) : 0.0;
-            num = rotor_num(s, side, tau, tr, om);
-            s->om[side] = om + h * num / s->J_eff[side];
-            s->th[side] = th + h * s->om[side];
-            thdd = num / s->J_eff[side];
-            s->af[side] += s->sie_acc_gain *
-                           (qb_accel_true_g(s->acc_k, s->grav, s->phi0, thdd, th) - s->af[side]);
+        const double taum = applied(&s->act[M], decay, 2 * i);
+        const double taus = applied(&s->act[S], decay, 2 * i);
+        const double trm = -qb_operator_torque(&p->op, thm, omm, thi[i], thid[i], tauh[i]);
+        const double trs = ths > wall ? qb_env_torque(&p->env, ths, oms) : 0.0;
+        /* fric = 0: neither side has Coulomb friction, where rotor_num is this expression */
+        const double numm = fric ? rotor_num(s, M, taum, trm, omm) : (taum - trm) - s->B[M] * omm;
+        const double nums = fric ? rotor_num(s, S, taus, trs, oms) : (taus - trs) - s->B[S] * oms;
+        const double thm0 = thm, ths0 = ths;
+        omm = omm + h * numm / Jm;
+        thm = thm + h * omm;
+        oms = oms + h * nums / Js;
+        ths = ths + h * oms;
+        if (acc) {
+            afm += gain * (qb_accel_true_g(acc_k, grav, phi0, numm / Jm, thm0) - afm);
+            afs += gain * (qb_accel_true_g(acc_k, grav, phi0, nums / Js, ths0) - afs);
         }
     }
+    s->th[M] = thm;
+    s->om[M] = omm;
+    s->af[M] = afm;
+    s->th[S] = ths;
+    s->om[S] = oms;
+    s->af[S] = afs;
+}
+
+static void integrate_sie(qb_sim *s)
+{
+    /* instances without the tests inside their loops: the reference problem has neither */
+    const int fric = s->tau_c[M] > 0.0 || s->tau_c[S] > 0.0;
+    if (s->acc_on)
+        sie_period(s, 1, fric);
+    else if (fric)
+        sie_period(s, 0, 1);
+    else
+        sie_period(s, 0, 0);
 }
 
 /* -------------------------------------------------------------- sampled part (1-3) ---- */
@@ -166,15 +235,15 @@ static void sample(qb_sim *s)
     if (s->run_flags & QBSIM_RUN_PLANT_ONLY) { /* the sensors; the commands come from outside */
         for (i = 0; i < 2; ++i) {
             s->enc[i] = qb_encoder_read(&p->encoder, s->th[i]);
-            s->acc_meas[i] = p->accel.absent ? 0.0 : qb_accel_read(&s->acc[i], s->af[i]);
+            s->acc_meas[i] = s->acc_on ? qb_accel_read(&s->acc[i], s->af[i]) : 0.0;
         }
         qbsim_operator_signals(s, t);
         return;
     }
     for (i = 0; i < 2; ++i) {
         s->enc[i] = qb_encoder_read(&p->encoder, s->th[i]);
-        s->acc_meas[i] = p->accel.absent ? 0.0 : qb_accel_read(&s->acc[i], s->af[i]);
-        s->v_est[i] = qb_pseudo_derivative_step(&s->pd[i], s->enc[i]);
+        s->acc_meas[i] = s->acc_on ? qb_accel_read(&s->acc[i], s->af[i]) : 0.0;
+        s->v_est[i] = s->pd_on ? qb_pseudo_derivative_step(&s->pd[i], s->enc[i]) : 0.0;
     }
     if (s->n_ctrl == 1) {
         const double z[4] = {s->acc_meas[M], s->acc_meas[S], s->enc[M], s->enc[S]};
@@ -211,7 +280,7 @@ static void sample(qb_sim *s)
         else
             s->tau_ff[i] = 0.0;
         s->tau_cmd[i] = s->tau_fb[i] + s->tau_ff[i];
-        s->rfob_est[i] = qb_rfob_step(&s->rfob[i], s->tau_cmd[i], s->v_est[i], s->tau_ff[i]);
+        s->rfob_est[i] = s->rfob_on ? qb_rfob_step(&s->rfob[i], s->tau_cmd[i], s->v_est[i], s->tau_ff[i]) : 0.0;
         (void)qb_actuator_command(&s->act[i], s->tau_cmd[i]);
     }
     /* the prescribed signals on this period's grid (constant ones were filled at init) */
@@ -242,6 +311,27 @@ int qbsim_init_opts(qb_sim *s, const qb_sim_params *p, double *work, int64_t wor
     s->h = p->ts / p->substeps;
     s->n_ctrl = (p->link.delay_samples == 0 && p->link.loss_probability == 0.0) ? 1 : 2;
     s->k = 0;
+    s->acc_on = accel_read(p, flags);
+    {
+        /* the evaluation's observers feed back nothing but the feed-forward's v_est: run
+         * them only when read (a logged rfob_* / v_est_*, or ff_coulomb > 0); each has its
+         * own state, so the others' values do not change */
+        const uint64_t m = log_mask_of(p);
+        s->rfob_on = ((m >> QB_LOG_RFOB_M) & 1u) || ((m >> QB_LOG_RFOB_S) & 1u);
+        s->pd_on = s->rfob_on || ((m >> QB_LOG_V_EST_M) & 1u) || ((m >> QB_LOG_V_EST_S) & 1u) ||
+                   p->ff_coulomb > 0.0;
+    }
+    s->n_log = 0;
+    {
+        const uint64_t m = log_mask_of(p);
+        for (i = 0; i < QB_LOG_N_SIGNALS; ++i)
+            if ((m >> i) & 1u)
+                s->log_sig[s->n_log++] = (signed char)i;
+    }
+    /* the semi-implicit Euler reads the operator's signals at the sub-steps' starts only:
+     * its grid has spacing h (point i at t_k + i h: the same values as point 2i of the half
+     * grid, since i h = (2 i) (h / 2) exactly) */
+    s->sie_ngrid = p->integrator == QB_INTEGRATOR_SEMI_IMPLICIT_EULER ? p->substeps + 1 : 0;
     for (i = 0; i < QB_RNG_N_STREAMS; ++i)
         qb_rng_seed(&s->rng[i], p->seed, (unsigned)i);
     for (i = 0; i < 2; ++i) {
@@ -255,7 +345,7 @@ int qbsim_init_opts(qb_sim *s, const qb_sim_params *p, double *work, int64_t wor
         s->th[i] = p->theta0[i];
         s->om[i] = p->omega0[i];
         rc |= qb_actuator_init(&s->act[i], &p->actuator, act_ring[i]);
-        if (!p->accel.absent)
+        if (s->acc_on)
             rc |= qb_accel_init(&s->acc[i], &p->accel, p->ts, &s->rng[QB_RNG_ACC_NOISE_M + i],
                                 &s->rng[QB_RNG_ACC_DRIFT_M + i]);
         rc |= qb_ss_init(&s->ctrl[i], p->ctrl.n_states, p->ctrl.n_in, 2, p->ctrl.A, p->ctrl.B,
@@ -265,8 +355,13 @@ int qbsim_init_opts(qb_sim *s, const qb_sim_params *p, double *work, int64_t wor
         rc |= qb_rfob_init(&s->rfob[i], p->rfob_cutoff, p->ts, p->nominal_inertia[i],
                            p->nominal_damping[i]);
     }
-    rc |= qb_signal_init(&s->motion, &p->op.motion, 0.5 * s->h, s->n_grid, sig_state[0]);
-    rc |= qb_signal_init(&s->torque, &p->op.torque, 0.5 * s->h, s->n_grid, sig_state[1]);
+    if (s->sie_ngrid > 0) {
+        rc |= qb_signal_init(&s->motion, &p->op.motion, s->h, s->sie_ngrid, sig_state[0]);
+        rc |= qb_signal_init(&s->torque, &p->op.torque, s->h, s->sie_ngrid, sig_state[1]);
+    } else {
+        rc |= qb_signal_init(&s->motion, &p->op.motion, 0.5 * s->h, s->n_grid, sig_state[0]);
+        rc |= qb_signal_init(&s->torque, &p->op.torque, 0.5 * s->h, s->n_grid, sig_state[1]);
+    }
     if (rc != 0)
         return QB_EINVAL;
     s->acc_k = p->accel.radius / QB_G0;
@@ -372,11 +467,11 @@ int qb_sim_step(qb_sim *s)
 
 void qb_sim_log(qb_sim *s, double *out, int64_t row, int64_t n_rows)
 {
-    /* signal-major: signal i of this row at o[i * n_rows] */
+    /* every signal's value of this row into v (cheap: a few products), then only the
+     * logged ones out, signal-major: column c of this row at out[c * n_rows + row] */
     const qb_sim_params *p = s->p;
-    double *o = out + row;
-    const int64_t R = n_rows;
-    double tau_a[2], F, thdd_m;
+    const uint64_t m = log_mask_of(p);
+    double v[QB_LOG_N_SIGNALS], tau_a[2], F, thdd_m;
     int contact, i;
     for (i = 0; i < 2; ++i)
         tau_a[i] = applied(&s->act[i], s->decay, 0);
@@ -392,38 +487,45 @@ void qb_sim_log(qb_sim *s, double *out, int64_t row, int64_t n_rows)
                                   : s->th[i];
             om_c[i] = s->om[i];
         }
-        o[QB_LOG_TH_M * R] = th_c[M];
-        o[QB_LOG_TH_S * R] = th_c[S];
-        o[QB_LOG_OM_M * R] = om_c[M];
-        o[QB_LOG_OM_S * R] = om_c[S];
+        v[QB_LOG_TH_M] = th_c[M];
+        v[QB_LOG_TH_S] = th_c[S];
+        v[QB_LOG_OM_M] = om_c[M];
+        v[QB_LOG_OM_S] = om_c[S];
         if (s->adaptive)
             contact = th_c[S] > s->wall;
     }
-    o[QB_LOG_T * R] = (double)s->k * p->ts;
-    o[QB_LOG_ENC_M * R] = s->enc[M];
-    o[QB_LOG_ENC_S * R] = s->enc[S];
-    o[QB_LOG_ACC_MEAS_M * R] = p->accel.absent ? NAN : s->acc_meas[M];
-    o[QB_LOG_ACC_MEAS_S * R] = p->accel.absent ? NAN : s->acc_meas[S];
-    o[QB_LOG_V_EST_M * R] = s->v_est[M];
-    o[QB_LOG_V_EST_S * R] = s->v_est[S];
-    o[QB_LOG_TAU_FB_M * R] = s->tau_fb[M];
-    o[QB_LOG_TAU_FB_S * R] = s->tau_fb[S];
-    o[QB_LOG_TAU_FF_M * R] = s->tau_ff[M];
-    o[QB_LOG_TAU_FF_S * R] = s->tau_ff[S];
-    o[QB_LOG_TAU_APPLIED_M * R] = tau_a[M];
-    o[QB_LOG_TAU_APPLIED_S * R] = tau_a[S];
-    if (s->adaptive) {
-        o[QB_LOG_TAU_REAC_M * R] = qbsim_adaptive_reaction(s, M);
-        o[QB_LOG_TAU_REAC_S * R] = qbsim_adaptive_reaction(s, S);
+    v[QB_LOG_T] = (double)s->k * p->ts;
+    v[QB_LOG_ENC_M] = s->enc[M];
+    v[QB_LOG_ENC_S] = s->enc[S];
+    v[QB_LOG_ACC_MEAS_M] = p->accel.absent ? NAN : s->acc_meas[M];
+    v[QB_LOG_ACC_MEAS_S] = p->accel.absent ? NAN : s->acc_meas[S];
+    v[QB_LOG_V_EST_M] = s->v_est[M];
+    v[QB_LOG_V_EST_S] = s->v_est[S];
+    v[QB_LOG_TAU_FB_M] = s->tau_fb[M];
+    v[QB_LOG_TAU_FB_S] = s->tau_fb[S];
+    v[QB_LOG_TAU_FF_M] = s->tau_ff[M];
+    v[QB_LOG_TAU_FF_S] = s->tau_ff[S];
+    v[QB_LOG_TAU_APPLIED_M] = tau_a[M];
+    v[QB_LOG_TAU_APPLIED_S] = tau_a[S];
+    if (s->adaptive) { /* the block's outputs: only when logged */
+        v[QB_LOG_TAU_REAC_M] = ((m >> QB_LOG_TAU_REAC_M) & 1u) ? qbsim_adaptive_reaction(s, M) : 0.0;
+        v[QB_LOG_TAU_REAC_S] = ((m >> QB_LOG_TAU_REAC_S) & 1u) ? qbsim_adaptive_reaction(s, S) : 0.0;
     } else {
-        o[QB_LOG_TAU_REAC_M * R] = -F + p->op.inertia * thdd_m;
-        o[QB_LOG_TAU_REAC_S * R] = contact ? qb_env_torque(&p->env, s->th[S], s->om[S]) : 0.0;
+        v[QB_LOG_TAU_REAC_M] = -F + p->op.inertia * thdd_m;
+        v[QB_LOG_TAU_REAC_S] = contact ? qb_env_torque(&p->env, s->th[S], s->om[S]) : 0.0;
     }
-    o[QB_LOG_RFOB_M * R] = s->rfob_est[M];
-    o[QB_LOG_RFOB_S * R] = s->rfob_est[S];
-    o[QB_LOG_TH_INT * R] = s->thi[0];
-    o[QB_LOG_TAU_OP * R] = s->tauh[0];
-    o[QB_LOG_CONTACT * R] = contact ? 1.0 : 0.0;
+    v[QB_LOG_RFOB_M] = s->rfob_est[M];
+    v[QB_LOG_RFOB_S] = s->rfob_est[S];
+    v[QB_LOG_TH_INT] = s->thi[0];
+    v[QB_LOG_TAU_OP] = s->tauh[0];
+    v[QB_LOG_CONTACT] = contact ? 1.0 : 0.0;
+    if (s->n_log == QB_LOG_N_SIGNALS) {
+        for (i = 0; i < QB_LOG_N_SIGNALS; ++i)
+            out[i * n_rows + row] = v[i];
+    } else {
+        for (i = 0; i < s->n_log; ++i)
+            out[i * n_rows + row] = v[s->log_sig[i]];
+    }
 }
 
 int qb_sim_run(const qb_sim_params *p, double *work, int64_t work_len, double *out, int64_t n_rows,

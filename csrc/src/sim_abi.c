@@ -39,6 +39,7 @@ static const qb_abi_field ABI_FIELDS[] = {
     ABI_FIELD(qb_sim_params, rtol),
     ABI_FIELD(qb_sim_params, atol),
     ABI_FIELD(qb_sim_params, plant),
+    ABI_FIELD(qb_sim_params, log_mask),
 
     ABI_STRUCT(qb_rotor_params),
     ABI_FIELD(qb_rotor_params, inertia),

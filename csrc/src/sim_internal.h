@@ -148,6 +148,14 @@ struct qb_sim {
     double ode_h[2];
     int ode_mode[2][3];
     int64_t n_ode[2][3];
+    /* sim.c: acc_on = the accelerometers are simulated (not absent, and read by a controller
+     * row, by a logged acc_meas_* signal or by a plant-only caller; sim.h step 4); the
+     * output's columns: log_sig[c] = the QB_LOG_* signal of column c, n_log of them
+     * (log_mask); sie_ngrid = points of the semi-implicit Euler's operator grid (spacing h:
+     * it reads the inputs at the sub-steps' starts only); rfob_on, pd_on: the RFOBs and the
+     * pseudo-derivatives are run (something reads them) */
+    int acc_on, n_log, sie_ngrid, rfob_on, pd_on;
+    signed char log_sig[QB_LOG_N_SIGNALS];
 };
 
 /* ---------------------------------------------------------------- right-hand sides ---- */

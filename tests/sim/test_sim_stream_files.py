@@ -16,6 +16,7 @@ import qbilateral.sim as sim
 import qbilateral.sim.core as core
 from qbilateral.experiments.metrics import metrics
 from qbilateral.sim import ScenarioConfig, simulate
+from qbilateral.sim.config import LOG_SIGNAL_NAMES
 
 SCENARIO = """
 [timing]
@@ -40,7 +41,8 @@ def _reference(text):
     import tomllib
 
     cfg = ScenarioConfig.from_dict(tomllib.loads(text))
-    return cfg, simulate(cfg)
+    # every signal (simulate() alone returns the scenario's [log] columns)
+    return cfg, simulate(cfg, signals=LOG_SIGNAL_NAMES)
 
 
 @pytest.mark.parametrize("signals", [None, ["tau_fb_s", "th_m", "contact"]])

@@ -13,8 +13,12 @@
  *  3. torque:  tau_ff = ff_coulomb smooth_sign(v_est) (tanh or clamp, ff_model); tau_cmd = tau' + tau_ff;
  *              rfob = RFOB(tau_cmd, v_est, tau_ff)                            (observer.h)
  *              u = actuator(tau_cmd): delay, saturation; lag on the interval (actuator.h)
- *  4. log:     when k > 0 and k % log_every == 0, one row of every signal at t_k
- *              (sensors and commands of step 1-3, state at t_k, torques at t_k+).
+ *  4. log:     when k > 0 and k % log_every == 0, one row of the logged signals at t_k
+ *              (log_mask; sensors and commands of step 1-3, state at t_k, torques at t_k+).
+ *              The accelerometers are simulated only when something reads them: a
+ *              controller row with a non-zero acc weight (ctrl.L), a logged acc_meas_*
+ *              signal, or a plant-only run; otherwise their readings are not computed
+ *              (their noise streams are their own, so nothing else changes).
  *  5. plant:   integrate both rotors (rotor.h), operator (operator.h), environment
  *              (environment.h) and the accelerometer filters over [t_k, t_k+1] with
  *              `substeps` fixed steps of h = Ts / substeps:
@@ -111,6 +115,12 @@ typedef struct {
      * n > 0 (any device) needs QB_INTEGRATOR_ADAPTIVE; its contact_inertia is ignored (the
      * master's is op.inertia, the slave's 0). */
     qb_plant_params plant[2];
+    /* The logged signals: bit i set logs signal i (QB_LOG_*, enum below), 0 (e.g. after
+     * memset) logs every signal.  The output then has one column per logged signal, in
+     * QB_LOG_* order (qb_sim_n_logged columns): a run logging 3 signals writes 3 x n_rows
+     * doubles and computes nothing for the others' columns.  Bits >= QB_LOG_N_SIGNALS are
+     * refused (QB_EINVAL). */
+    uint64_t log_mask;
 } qb_sim_params;
 
 /** Logged signals (column order of the output).  Names: qb_sim_signal_name(). */
@@ -152,15 +162,21 @@ typedef union {
 int64_t qb_sim_workspace_len(const qb_sim_params *p);
 /** Number of output rows: n_samples / log_every. */
 int64_t qb_sim_n_rows(const qb_sim_params *p);
+/** Number of output columns: the signals log_mask selects (QB_LOG_N_SIGNALS for 0), or
+ *  QB_EINVAL for a mask with bits >= QB_LOG_N_SIGNALS.  The output buffers of qb_sim_run
+ *  and qb_sim_run_chunk have this many columns. */
+int qb_sim_n_logged(const qb_sim_params *p);
 /** Validate, bind the workspace, set the initial state and read sample 0. */
 int qb_sim_init(qb_sim *s, const qb_sim_params *p, double *work, int64_t work_len);
 /** Integrate the current period and read the next sample (steps 5, then 1-3). */
 int qb_sim_step(qb_sim *s);
-/** Write the current sample as row `row` of a signal-major buffer with n_rows rows. */
+/** Write the current sample as row `row` of a signal-major buffer with n_rows rows and
+ *  qb_sim_n_logged columns (the logged signals in QB_LOG_* order). */
 void qb_sim_log(qb_sim *s, double *out, int64_t row, int64_t n_rows);
 /**
- * The whole run: out has QB_LOG_N_SIGNALS x n_rows doubles (signal-major:
- * out[sig * n_rows + row]).  *rows_done gets the rows written (fewer on QB_EDIVERGED, when
+ * The whole run: out has qb_sim_n_logged(p) x n_rows doubles (signal-major:
+ * out[c * n_rows + row], c the column of the c-th logged signal in QB_LOG_* order; with
+ * log_mask = 0 c is the signal's QB_LOG_* index).  *rows_done gets the rows written (fewer on QB_EDIVERGED, when
  * a state turned non-finite, and on QB_ESTEPS).  Returns QB_OK or a QB_E* code.
  */
 int qb_sim_run(const qb_sim_params *p, double *work, int64_t work_len, double *out, int64_t n_rows,
@@ -189,7 +205,7 @@ int qb_sim_run_stats(const qb_sim_params *p, double *work, int64_t work_len, dou
 int64_t qb_sim_state_size(void);
 /**
  * Integrate on from the current sample until max_rows (>= 1) rows are written into out
- * (QB_LOG_N_SIGNALS x max_rows doubles, signal-major: out[sig * max_rows + row]) or the
+ * (qb_sim_n_logged x max_rows doubles, signal-major: out[c * max_rows + row]) or the
  * run's n_samples periods are integrated.  A chunk that fills its rows stops right after
  * the last row's sample; once every row is written, the next call integrates the trailing
  * unlogged periods (n_samples not a multiple of log_every) and writes none.

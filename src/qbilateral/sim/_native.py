@@ -197,6 +197,7 @@ class SimParams(ctypes.Structure):
         ("rtol", c_double),  # adaptive integrator's tolerances
         ("atol", c_double),
         ("plant", PlantParams * 2),  # n = 0: the rigid rotor of rotor[i]
+        ("log_mask", c_uint64),  # bit i: log signal i (QB_LOG_*); 0: every signal
     ]
 
 
@@ -378,6 +379,8 @@ def lib() -> ctypes.CDLL:
         L.qb_sim_workspace_len.restype = c_int64
         L.qb_sim_n_rows.argtypes = [POINTER(SimParams)]
         L.qb_sim_n_rows.restype = c_int64
+        L.qb_sim_n_logged.argtypes = [POINTER(SimParams)]
+        L.qb_sim_n_logged.restype = c_int
         L.qb_sim_run.argtypes = [POINTER(SimParams), _P, c_int64, _P, c_int64, POINTER(c_int64)]
         L.qb_sim_run.restype = c_int
         L.qb_sim_run_counted.argtypes = [POINTER(SimParams), _P, c_int64, _P, c_int64, POINTER(c_int64),

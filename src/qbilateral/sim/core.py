@@ -19,7 +19,7 @@ import numpy as np
 
 from .._errors import MEMORY_BUDGET_BYTES, ParameterError
 from . import _native as N
-from .config import RotorConfig, ScenarioConfig
+from .config import LOG_SIGNAL_NAMES, RotorConfig, ScenarioConfig, _signal_names
 
 __all__ = ["simulate", "simulate_batch", "iter_chunks", "simulate_stream", "simulate_metrics", "DEFAULT_CHUNK_ROWS", "run_stats", "design_for", "build_params", "ss_filter", "SimulationDiverged"]
 
@@ -257,14 +257,45 @@ def build_params(config, design) -> tuple:
     return p, keep
 
 
-def _columns(out: np.ndarray, rows: int) -> dict:
-    names = N.signal_names()
-    res = {name: out[i, :rows] for i, name in enumerate(names)}
-    res["contact"] = res["contact"] > 0.5
+#: The signals the evaluation metrics read (qbilateral.experiments.metrics: error_signals,
+#: true_error_signals, input_oscillation and OnlineMetrics): what :func:`simulate_metrics`
+#: asks the core to log.
+METRIC_SIGNALS = ("t", "th_m", "th_s", "tau_fb_m", "tau_fb_s", "rfob_m", "rfob_s", "tau_reac_m", "tau_reac_s")
+
+
+def _log_request(cfg: ScenarioConfig, signals, default_all: bool) -> tuple:
+    """(names to return, in the caller's order; the core's log_mask; the logged names in the
+    core's column order).  ``signals`` None: every signal when ``default_all`` or the
+    scenario chooses none, else the scenario's ``[log]`` columns (t and log.signals)."""
+    if signals is None:
+        names = LOG_SIGNAL_NAMES if default_all or not cfg.log.signals else cfg.log.columns
+    else:  # the scenario's own check of [log] signals, named by this argument
+        names = _signal_names("signals", signals)
+        if not names:
+            raise ParameterError("signals", list(signals), "a non-empty list of signal names (" + ", ".join(LOG_SIGNAL_NAMES) + ")")
+    index = {n: i for i, n in enumerate(N.signal_names())}
+    mask = 0
+    for n in names:
+        mask |= 1 << index[n]
+    core_order = tuple(n for n in N.signal_names() if mask >> index[n] & 1)
+    return tuple(names), mask, core_order
+
+
+def _output_array(n_cols: int, rows: int) -> np.ndarray:
+    """The core's output buffer: n_cols logged signals x rows (signal-major), uninitialized."""
+    return np.empty((n_cols, rows))
+
+
+def _columns(out: np.ndarray, rows: int, logged: tuple, names: tuple) -> dict:
+    """The columns ``names`` of an output buffer whose rows are the signals ``logged``."""
+    col = {n: i for i, n in enumerate(logged)}
+    res = {name: out[col[name], :rows] for name in names}
+    if "contact" in res:
+        res["contact"] = res["contact"] > 0.5
     return res
 
 
-def simulate(config, design=None) -> dict:
+def simulate(config, design=None, *, signals=None) -> dict:
     """Run one scenario in the C core.
 
     Parameters
@@ -274,49 +305,59 @@ def simulate(config, design=None) -> dict:
     design : ControllerDesign, optional
         The controller (anything with ``discrete`` (A, B, C, D, dt) and ``inputs``); default
         :func:`design_for` ``(config)``.  Applied as u = -C y with y = selector(inputs) z.
+    signals : sequence of str, optional
+        The signals to log and return (names in docs/sim.md).  Default: the scenario's
+        ``[log] signals`` with ``t`` (``log.columns``), or every signal when it chooses
+        none.  The core logs only these (memory and time of ``len(signals)`` columns);
+        their values are those of a run logging every signal, bit for bit.
 
     Returns
     -------
     dict of str -> numpy.ndarray
-        Every logged signal (names in docs/sim.md), one row per ``log_every`` controller
+        The logged signals in the order asked, one row per ``log_every`` controller
         periods at t = k ts (k = log_every, 2 log_every, ..., n_samples); ``contact`` is bool.
     """
-    return _run(config, design, None)
+    return _run(config, design, None, signals)
 
 
-def run_stats(config, design=None) -> tuple:
+def run_stats(config, design=None, *, signals=None) -> tuple:
     """:func:`simulate` plus the core's step counters (for tests and benchmarks).
 
     Returns
     -------
     (dict, dict)
-        The logged signals, and ``{"general": (m, s), "steps": (m, s), "rejected": (m, s),
+        The logged signals (``signals`` as in :func:`simulate`), and ``{"general": (m, s), "steps": (m, s), "rejected": (m, s),
         "events": (m, s)}``: RK4 sub-steps of the stage-by-stage path, and for
         ``timing.integrator = "adaptive"`` the Dormand-Prince steps tried, rejected and the
         events located (wall crossings, no-pull force zeros, friction region changes),
         master and slave.
     """
     stats = (ctypes.c_int64 * N.N_STATS)()
-    res = _run(config, design, stats)
+    res = _run(config, design, stats, signals)
     v = list(stats)
     names = ("general", "steps", "rejected", "events")
     return res, {k: (v[2 * j], v[2 * j + 1]) for j, k in enumerate(names)}
 
 
-def _prepare(config, design):
-    """(config, library, params, keep, workspace length, rows) of a run, checked."""
+def _prepare(config, design, signals=None, default_all=False):
+    """(config, library, params, keep, workspace length, rows, (names, logged)) of a run,
+    checked; names: the columns to return, logged: the core's columns (_log_request)."""
     cfg = _as_config(config)
+    names, mask, logged = _log_request(cfg, signals, default_all)
     if design is None:
         design = design_for(cfg)
     L = N.lib()
     p, keep = build_params(cfg, design)
+    p.log_mask = mask
     wlen = L.qb_sim_workspace_len(ctypes.byref(p))
     if wlen < 0:  # every value was range-checked (config.py), so this is a bug, not bad input
         raise RuntimeError(
             f"internal error: the C core refused parameters that passed the scenario checks (code {wlen}); please report it"
         )
     rows = int(L.qb_sim_n_rows(ctypes.byref(p)))
-    return cfg, L, p, keep, int(wlen), rows
+    if int(L.qb_sim_n_logged(ctypes.byref(p))) != len(logged):  # the mask and the names agree
+        raise RuntimeError("internal error: the C core logs other columns than asked; please report it")
+    return cfg, L, p, keep, int(wlen), rows, (names, logged)
 
 
 def _check_rc(rc, cfg, res):
@@ -334,9 +375,9 @@ def _check_rc(rc, cfg, res):
         raise RuntimeError(f"the C core failed with code {rc}")
 
 
-def _run(config, design, stats):
-    cfg, L, p, keep, wlen, rows = _prepare(config, design)
-    n_sig = len(N.signal_names())
+def _run(config, design, stats, signals=None):
+    cfg, L, p, keep, wlen, rows, (names, logged) = _prepare(config, design, signals)
+    n_sig = len(logged)
     need = (wlen + n_sig * max(rows, 1)) * 8
     if need > MEMORY_BUDGET_BYTES:  # before allocating anything
         raise ParameterError(
@@ -346,20 +387,21 @@ def _run(config, design, stats):
             f"(workspace {wlen} doubles + {rows} rows x {n_sig} signals = {need / 2**30:.3g} GiB)",
         )
     work = np.zeros(max(wlen, 1))
-    out = np.empty((n_sig, max(rows, 1)))
+    out = _output_array(n_sig, max(rows, 1))
     done = ctypes.c_int64(0)
     rc = L.qb_sim_run_stats(ctypes.byref(p), _ptr(work), wlen, _ptr(out), rows, ctypes.byref(done), stats)
     del keep  # the call has returned: the pointed-to arrays may go
-    res = _columns(out[:, :rows] if rows else out[:, :0], int(done.value))
+    res = _columns(out[:, :rows] if rows else out[:, :0], int(done.value), logged, names)
     _check_rc(rc, cfg, res)
     return res
 
 
-#: Rows per chunk of :func:`iter_chunks` by default: 24 signals x 8192 rows x 8 B = 1.5 MB.
+#: Rows per chunk of :func:`iter_chunks` by default: 24 signals x 8192 rows x 8 B = 1.5 MB
+#: (with every signal logged; a chunk holds the logged signals only).
 DEFAULT_CHUNK_ROWS = 8192
 
 
-def iter_chunks(config, design=None, *, chunk_rows: int = DEFAULT_CHUNK_ROWS, stats=None):
+def iter_chunks(config, design=None, *, chunk_rows: int = DEFAULT_CHUNK_ROWS, stats=None, signals=None):
     """Run one scenario in the C core in chunks of logged rows (bounded memory).
 
     The core is initialized once and run on chunk by chunk (``qb_sim_run_chunk``, sim.h):
@@ -376,22 +418,26 @@ def iter_chunks(config, design=None, *, chunk_rows: int = DEFAULT_CHUNK_ROWS, st
         Logged rows per chunk (>= 1); the last chunk may be shorter.
     stats : ctypes array of N_STATS int64, optional
         Filled with the core's step counters (as :func:`run_stats`) when the run ends.
+    signals : sequence of str, optional
+        The signals to log (names in docs/sim.md); default every signal (the caller of a
+        stream, e.g. ``qbilateral simulate``, asks for what its files, metrics and figures
+        read).  The core logs only these.
 
     Yields
     ------
     dict of str -> numpy.ndarray
-        The next rows of every logged signal (the columns of :func:`simulate`, fresh arrays
-        the caller may keep).  On divergence, :class:`SimulationDiverged` is raised after
+        The next rows of the logged signals (bit for bit the columns of :func:`simulate`,
+        fresh arrays the caller may keep).  On divergence, :class:`SimulationDiverged` is raised after
         the rows before it were yielded; its ``partial`` holds only the failing chunk's rows.
     """
     if isinstance(chunk_rows, bool) or not isinstance(chunk_rows, (int, np.integer)) or chunk_rows < 1:
         raise ParameterError("chunk_rows", chunk_rows, "an integer >= 1")
-    cfg, L, p, keep, wlen, rows = _prepare(config, design)
+    cfg, L, p, keep, wlen, rows, (names, logged) = _prepare(config, design, signals, default_all=True)
     chunk_rows = int(min(chunk_rows, max(rows, 1)))
-    n_sig = len(N.signal_names())
+    n_sig = len(logged)
     work = np.zeros(max(wlen, 1))
     state = ctypes.create_string_buffer(int(L.qb_sim_state_size()))  # malloc'd: aligned for qb_sim
-    out = np.empty((n_sig, chunk_rows))
+    out = _output_array(n_sig, chunk_rows)
     done = ctypes.c_int64(0)
     rc = L.qb_sim_init(state, ctypes.byref(p), _ptr(work), wlen)
     if rc != N.QB_OK:
@@ -400,7 +446,7 @@ def iter_chunks(config, design=None, *, chunk_rows: int = DEFAULT_CHUNK_ROWS, st
     while L.qb_sim_samples_done(state) < n_samples:
         rc = L.qb_sim_run_chunk(state, _ptr(out), chunk_rows, ctypes.byref(done))
         got = int(done.value)
-        res = {k: v.copy() for k, v in _columns(out, got).items()}
+        res = {k: v.copy() for k, v in _columns(out, got, logged, names).items()}
         if rc != N.QB_OK:
             if stats is not None:
                 L.qb_sim_stats(state, stats)
@@ -412,8 +458,9 @@ def iter_chunks(config, design=None, *, chunk_rows: int = DEFAULT_CHUNK_ROWS, st
     del keep  # p, work and the arrays p points into lived as long as the core used them
 
 
-def simulate_stream(config, design=None, *, on_chunk, chunk_rows: int = DEFAULT_CHUNK_ROWS) -> int:
-    """Run one scenario in chunks, handing each to ``on_chunk(columns)`` (:func:`iter_chunks`).
+def simulate_stream(config, design=None, *, on_chunk, chunk_rows: int = DEFAULT_CHUNK_ROWS, signals=None) -> int:
+    """Run one scenario in chunks, handing each to ``on_chunk(columns)`` (:func:`iter_chunks`,
+    ``signals`` as there: default every signal).
 
     Returns
     -------
@@ -421,7 +468,7 @@ def simulate_stream(config, design=None, *, on_chunk, chunk_rows: int = DEFAULT_
         The rows logged in all (``timing.n_rows``).
     """
     n = 0
-    for chunk in iter_chunks(config, design, chunk_rows=chunk_rows):
+    for chunk in iter_chunks(config, design, chunk_rows=chunk_rows, signals=signals):
         on_chunk(chunk)
         n += len(chunk["t"])
     return n
@@ -429,12 +476,13 @@ def simulate_stream(config, design=None, *, on_chunk, chunk_rows: int = DEFAULT_
 
 def simulate_metrics(config, design=None, *, chunk_rows: int = DEFAULT_CHUNK_ROWS) -> dict:
     """The evaluation metrics of one run (:func:`qbilateral.experiments.metrics.metrics`),
-    computed online over the chunks: memory O(1) in the duration."""
+    computed online over the chunks: memory O(1) in the duration.  The core logs only the
+    signals the metrics read (:data:`METRIC_SIGNALS`)."""
     from ..experiments.metrics import OnlineMetrics
 
     cfg = _as_config(config)
     acc = OnlineMetrics(cfg.timing.ts)
-    simulate_stream(cfg, design, on_chunk=acc.update, chunk_rows=chunk_rows)
+    simulate_stream(cfg, design, on_chunk=acc.update, chunk_rows=chunk_rows, signals=METRIC_SIGNALS)
     return acc.result()
 
 
