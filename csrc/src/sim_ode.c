@@ -240,21 +240,35 @@ static void flip(const qb_sim *s, int side, int *mode, int m, int nv, const doub
     }
 }
 
-/* The master's next input join after t (from t_k), or T or more when the period has no
+/* The first non-smooth point of signal g more than eps after t (both from t_k).  A CSV
+ * logged at the sample rate has its kinks on the sample instants only up to its own
+ * rounding (a logger's t += Ts drifts by 5.5e-10 Ts in 6500 samples, where k Ts does not),
+ * so a join that rounding puts just after t_k is skipped here rather than taken as a
+ * step of a few ulps. */
+static double kink_after(const qb_signal *g, double tk, double t, double eps)
+{
+    double tj = qb_signal_next_kink(g, tk + t);
+    while (tj - tk <= t + eps) /* at most a few: t_j strictly increase */
+        tj = qb_signal_next_kink(g, tj);
+    return tj - tk;
+}
+
+/* The master's next input join after t (from t_k), or HUGE_VAL when the period has no
  * further one: the first non-smooth point of the signals that reach the operator's torque
- * (the motion only through Kh, Dh).  A join within 1e-12 T of t or of T is taken as passed
- * or as the sample instant (a step of that length would be rounding). */
+ * (the motion only through Kh, Dh).  A join within 1e-9 T of t or of T is taken as passed
+ * or as the sample instant (moving a kink by 1e-9 T changes the solution by about
+ * (1e-9 T)^2 times the slope's jump: below rounding). */
 static double next_join(qb_sim *s, int side, double t, double T)
 {
     const qb_operator_params *op = &s->p->op;
-    const double tk = (double)s->k * s->p->ts, eps = 1e-12 * T;
+    const double tk = (double)s->k * s->p->ts, eps = 1e-9 * T;
     double tj = HUGE_VAL;
     if (side != M)
         return tj;
     if (op->motion.type != QB_SIGNAL_ZERO && (op->stiffness != 0.0 || op->damping != 0.0))
-        tj = fmin(tj, qb_signal_next_kink(&s->motion, tk + t + eps) - tk);
+        tj = fmin(tj, kink_after(&s->motion, tk, t, eps));
     if (op->torque.type != QB_SIGNAL_ZERO)
-        tj = fmin(tj, qb_signal_next_kink(&s->torque, tk + t + eps) - tk);
+        tj = fmin(tj, kink_after(&s->torque, tk, t, eps));
     return tj < T - eps ? tj : HUGE_VAL;
 }
 

@@ -116,3 +116,19 @@ def test_press_cycle_joins_are_step_ends(press):
     rtol = ScenarioConfig.from_dict({}).timing.rtol
     for key in ("th_m", "th_s", "tau_reac_m", "tau_fb_m"):
         assert _rel_err(run, ref, key) <= 1e-2 * rtol, (key, _rel_err(run, ref, key))
+
+
+def test_csv_torque_on_the_sample_grid_adds_no_steps(tmp_path):
+    """A CSV torque logged at the sample rate by a logger that accumulates t += ts (every
+    third row kept): its kinks are the sample instants up to the logger's rounding (up to
+    5.5e-10 ts after 6500 samples, either side), and a sample instant already ends a step,
+    so no join is counted and no step of a few ulps is taken."""
+    t = np.cumsum(np.full(6500, TS))[2::3]
+    drift = np.abs(t / TS - np.round(t / TS))
+    assert np.max(drift) < 1e-9 and np.count_nonzero(drift > 1e-12) > 100  # the premise
+    x = np.random.default_rng(5).uniform(-0.05, 0.05, t.size)
+    lines = [f"{float(a)!r},{float(v)!r}" for a, v in zip(t, x)]
+    (tmp_path / "torque.csv").write_text("time,torque\n" + "\n".join(lines) + "\n")
+    doc = {**_base(1.3), "operator": {"model": "torque", "torque": {"type": "csv", "file": str(tmp_path / "torque.csv")}}}
+    _, stats = _run(doc)
+    assert stats["events"][0] == 0, stats["events"]
