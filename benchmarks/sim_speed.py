@@ -239,25 +239,32 @@ def paper_table(title, changes, repeats, share_fmt):
 
 def adaptive_tables(repeats):
     """The adaptive reference integrator (timing.integrator = "adaptive", its default
-    tolerances) on the paper's scenario files, and a two-inertia true plant
+    tolerances) on the paper's scenario files as they are and with the tanh friction
+    (plant and feed-forward), and a two-inertia true plant
     (examples/devices/harmonic_drive_joint.toml on both sides) under the paper's 2ch-miso
-    controller on the case-1 aluminium scenario, with the issue's goal lines."""
+    controller on the case-1 aluminium scenario, with the issue's goal lines; the
+    Dormand-Prince steps tried per period and side (master/slave, run_stats) beside each."""
+    from qbilateral.sim.core import run_stats
     from qbilateral.experiments.scenarios import load_experiment, method_config
 
     root = HERE.parent / "scenarios"
     reps = max(1, min(repeats, 2))  # the adaptive runs are slow: fewer repeats
     print(f'\nadaptive integrator (timing.integrator = "adaptive", default rtol/atol), paper scenarios, best of {reps}')
-    print(f"{'file':22s} {'method':>6s} {'preset':18s} {'simulate()':>12s}")
+    print(f"{'file':22s} {'method':>6s} {'preset':18s} {'friction':>16s} {'simulate()':>12s} {'steps/period m/s':>18s}")
     worst = {}
-    for fname, methods in PAPER:
-        exp = load_experiment(root / fname)
-        for m in methods:
-            cfg, des = method_config(exp, m)
-            cfg = cfg.replace(**{"timing.integrator": "adaptive", "timing.duration": min(cfg.timing.duration, 2.0)})
-            t = best_of(lambda: simulate(cfg, des), reps)
-            rtf = cfg.timing.duration / t
-            worst[fname] = min(worst.get(fname, float("inf")), rtf)
-            print(f"{fname:22s} {m:6d} {cfg.controller.preset:18s} {rtf:11.0f}x")
+    tanh = {"plant.master.friction_model": "tanh", "plant.slave.friction_model": "tanh", "feedforward.friction_model": "tanh"}
+    for fric, extra in (("as in the file", {}), ("tanh", tanh)):
+        for fname, methods in PAPER:
+            exp = load_experiment(root / fname)
+            for m in methods:
+                cfg, des = method_config(exp, m)
+                cfg = cfg.replace(**{"timing.integrator": "adaptive", "timing.duration": min(cfg.timing.duration, 2.0), **extra})
+                t = best_of(lambda: simulate(cfg, des), reps)
+                rtf = cfg.timing.duration / t
+                steps = run_stats(cfg, des)[1]["steps"]
+                per = "/".join(f"{v / cfg.timing.n_samples:.1f}" for v in steps)
+                worst[(fric, fname)] = min(worst.get((fric, fname), float("inf")), rtf)
+                print(f"{fname:22s} {m:6d} {cfg.controller.preset:18s} {fric:>16s} {rtf:11.0f}x {per:>18s}")
     from qbilateral.device import load_device
 
     joint = load_device(HERE.parent / "examples" / "devices" / "harmonic_drive_joint.toml")
@@ -268,7 +275,8 @@ def adaptive_tables(repeats):
                           "plant.master": joint.master, "plant.slave": joint.slave})  # fmt: skip
     t = best_of(lambda: simulate(cfg2, des), reps)
     print(f"two-inertia joint (both sides), 2ch-miso, case-1 aluminium, adaptive: {cfg2.timing.duration / t:.0f}x real time")
-    print(f"goal >= 1000x with the reference integrator at its default tolerance (case 1): slowest {worst.get('case1_aluminium.toml', 0):.0f}x; "
+    print(f"goal >= 1000x with the reference integrator at its default tolerance (case 1): slowest {worst.get(('as in the file', 'case1_aluminium.toml'), 0):.0f}x; "
+          f"goal >= 500x with tanh friction: slowest {min(v for (f, _), v in worst.items() if f == 'tanh'):.0f}x; "
           f"goal >= 500x for the two-inertia device: {cfg2.timing.duration / t:.0f}x")  # fmt: skip
 
 
