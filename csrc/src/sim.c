@@ -164,7 +164,14 @@ static int accel_read(const qb_sim_params *p, unsigned flags)
  * grid (point 2i).  The state is kept in locals over the period, so that the loop stores
  * nothing and the compiler keeps the parameters in registers; both sides in one loop, so
  * that their two dependency chains (one division each) overlap. */
-static inline void sie_period(qb_sim *s, const int acc, const int fric)
+/* sie_period is instantiated per combination of its flags (constant arguments): inlined
+ * into each caller, so that every instance's loop has no tests of them */
+#if defined(__GNUC__)
+#define SIE_INLINE static inline __attribute__((always_inline))
+#else
+#define SIE_INLINE static inline
+#endif
+SIE_INLINE void sie_period(qb_sim *s, const int acc, const int fric, const int op_short)
 {
     const qb_sim_params *p = s->p;
     const double h = s->h, Jm = s->J_eff[M], Js = s->J_eff[S], wall = s->wall;
@@ -176,7 +183,12 @@ static inline void sie_period(qb_sim *s, const int acc, const int fric)
     for (i = 0; i < s->n_sub; ++i) {
         const double taum = applied(&s->act[M], decay, 2 * i);
         const double taus = applied(&s->act[S], decay, 2 * i);
-        const double trm = -qb_operator_torque(&p->op, thm, omm, thi[i], thid[i], tauh[i]);
+        /* op_short: the operator damps against ground (damping_intended = 0) and applies no
+         * torque (tau_h = 0): tau_reac_m = -(Kh (th_int - th) - Dh om), the reference
+         * problem's own expression; qb_operator_torque's (Kh (th_int - th) + Dh (0 th_int'
+         * - om)) + 0 is the same number (only an exact zero's sign may differ) */
+        const double trm = op_short ? -(p->op.stiffness * (thi[i] - thm) - p->op.damping * omm)
+                                    : -qb_operator_torque(&p->op, thm, omm, thi[i], thid[i], tauh[i]);
         const double trs = ths > wall ? qb_env_torque(&p->env, ths, oms) : 0.0;
         /* fric = 0: neither side has Coulomb friction, where rotor_num is this expression */
         const double numm = fric ? rotor_num(s, M, taum, trm, omm) : (taum - trm) - s->B[M] * omm;
@@ -203,12 +215,13 @@ static void integrate_sie(qb_sim *s)
 {
     /* instances without the tests inside their loops: the reference problem has neither */
     const int fric = s->tau_c[M] > 0.0 || s->tau_c[S] > 0.0;
+    const int op_short = s->p->op.damping_intended == 0.0 && s->p->op.torque.type == QB_SIGNAL_ZERO;
     if (s->acc_on)
-        sie_period(s, 1, fric);
-    else if (fric)
-        sie_period(s, 0, 1);
+        sie_period(s, 1, 1, 0);
+    else if (fric || !op_short)
+        sie_period(s, 0, 1, 0);
     else
-        sie_period(s, 0, 0);
+        sie_period(s, 0, 0, 1);
 }
 
 /* -------------------------------------------------------------- sampled part (1-3) ---- */
@@ -329,9 +342,10 @@ int qbsim_init_opts(qb_sim *s, const qb_sim_params *p, double *work, int64_t wor
                 s->log_sig[s->n_log++] = (signed char)i;
     }
     /* the semi-implicit Euler reads the operator's signals at the sub-steps' starts only:
-     * its grid has spacing h (point i at t_k + i h: the same values as point 2i of the half
-     * grid, since i h = (2 i) (h / 2) exactly) */
-    s->sie_ngrid = p->integrator == QB_INTEGRATOR_SEMI_IMPLICIT_EULER ? p->substeps + 1 : 0;
+     * its grid has spacing h and n_sub points (point i at t_k + i h: the same values as
+     * point 2i of the half grid, since i h = (2 i) (h / 2) exactly; the period's end is the
+     * next period's point 0) */
+    s->sie_ngrid = p->integrator == QB_INTEGRATOR_SEMI_IMPLICIT_EULER ? p->substeps : 0;
     for (i = 0; i < QB_RNG_N_STREAMS; ++i)
         qb_rng_seed(&s->rng[i], p->seed, (unsigned)i);
     for (i = 0; i < 2; ++i) {
@@ -467,24 +481,30 @@ int qb_sim_step(qb_sim *s)
 
 void qb_sim_log(qb_sim *s, double *out, int64_t row, int64_t n_rows)
 {
-    /* every signal's value of this row into v (cheap: a few products), then only the
-     * logged ones out, signal-major: column c of this row at out[c * n_rows + row] */
+    /* the signals' values of this row into v, then only the logged ones out, signal-major:
+     * column c of this row at out[c * n_rows + row].  The torques derived at t_k+ are
+     * computed only when a logged signal needs them (torques: tau_applied_*, tau_reac_*). */
     const qb_sim_params *p = s->p;
     const uint64_t m = log_mask_of(p);
-    double v[QB_LOG_N_SIGNALS], tau_a[2], F, thdd_m;
+    const uint64_t torque_bits = ((uint64_t)1 << QB_LOG_TAU_APPLIED_M) | ((uint64_t)1 << QB_LOG_TAU_APPLIED_S) |
+                                 ((uint64_t)1 << QB_LOG_TAU_REAC_M) | ((uint64_t)1 << QB_LOG_TAU_REAC_S);
+    double v[QB_LOG_N_SIGNALS], tau_a[2] = {0.0, 0.0}, F = 0.0, thdd_m = 0.0;
     int contact, i;
-    for (i = 0; i < 2; ++i)
-        tau_a[i] = applied(&s->act[i], s->decay, 0);
-    /* true reaction torques at t_k+ (with the torque that now acts) */
-    F = qb_operator_torque(&p->op, s->th[M], s->om[M], s->thi[0], s->thid[0], s->tauh[0]);
-    thdd_m = rotor_num(s, M, tau_a[M], -F, s->om[M]) * s->inv_J[M];
+    if (m & torque_bits) {
+        for (i = 0; i < 2; ++i)
+            tau_a[i] = applied(&s->act[i], s->decay, 0);
+        /* true reaction torques at t_k+ (with the torque that now acts) */
+        F = qb_operator_torque(&p->op, s->th[M], s->om[M], s->thi[0], s->thid[0], s->tauh[0]);
+        thdd_m = rotor_num(s, M, tau_a[M], -F, s->om[M]) * s->inv_J[M];
+    }
     contact = s->th[S] > s->wall;
     {
         /* the contact points (= the rotors for a rigid side), where operator and wall act */
         double th_c[2], om_c[2];
-        for (i = 0; i < 2; ++i) {
-            th_c[i] = s->adaptive ? qb_plant_output(&s->plant[i], s->ode_x[i], QB_PLANT_OUT_TH_CONTACT, 0.0, 0.0)
-                                  : s->th[i];
+        for (i = 0; i < 2; ++i) { /* (the adaptive slave's also decides contact) */
+            th_c[i] = s->adaptive && (i == S || (m >> QB_LOG_TH_M) & 1u)
+                          ? qb_plant_output(&s->plant[i], s->ode_x[i], QB_PLANT_OUT_TH_CONTACT, 0.0, 0.0)
+                          : s->th[i];
             om_c[i] = s->om[i];
         }
         v[QB_LOG_TH_M] = th_c[M];
@@ -512,7 +532,7 @@ void qb_sim_log(qb_sim *s, double *out, int64_t row, int64_t n_rows)
         v[QB_LOG_TAU_REAC_S] = ((m >> QB_LOG_TAU_REAC_S) & 1u) ? qbsim_adaptive_reaction(s, S) : 0.0;
     } else {
         v[QB_LOG_TAU_REAC_M] = -F + p->op.inertia * thdd_m;
-        v[QB_LOG_TAU_REAC_S] = contact ? qb_env_torque(&p->env, s->th[S], s->om[S]) : 0.0;
+        v[QB_LOG_TAU_REAC_S] = contact && ((m >> QB_LOG_TAU_REAC_S) & 1u) ? qb_env_torque(&p->env, s->th[S], s->om[S]) : 0.0;
     }
     v[QB_LOG_RFOB_M] = s->rfob_est[M];
     v[QB_LOG_RFOB_S] = s->rfob_est[S];

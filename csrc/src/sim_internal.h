@@ -151,8 +151,8 @@ struct qb_sim {
     /* sim.c: acc_on = the accelerometers are simulated (not absent, and read by a controller
      * row, by a logged acc_meas_* signal or by a plant-only caller; sim.h step 4); the
      * output's columns: log_sig[c] = the QB_LOG_* signal of column c, n_log of them
-     * (log_mask); sie_ngrid = points of the semi-implicit Euler's operator grid (spacing h:
-     * it reads the inputs at the sub-steps' starts only); rfob_on, pd_on: the RFOBs and the
+     * (log_mask); sie_ngrid = points of the semi-implicit Euler's operator grid (n_sub at
+     * spacing h: it reads the inputs at the sub-steps' starts only); rfob_on, pd_on: the RFOBs and the
      * pseudo-derivatives are run (something reads them) */
     int acc_on, n_log, sie_ngrid, rfob_on, pd_on;
     signed char log_sig[QB_LOG_N_SIGNALS];
