@@ -245,12 +245,15 @@ static void sample(qb_sim *s)
     const qb_sim_params *p = s->p;
     const double t = (double)s->k * p->ts;
     int i;
+    /* the prescribed signals on this period's grid first (constant ones were filled at
+     * init): they do not depend on the state, so the processor fills them while the
+     * period's last sub-step and the encoder readings below are still in flight */
+    qbsim_operator_signals(s, t);
     if (s->run_flags & QBSIM_RUN_PLANT_ONLY) { /* the sensors; the commands come from outside */
         for (i = 0; i < 2; ++i) {
             s->enc[i] = qb_encoder_read(&p->encoder, s->th[i]);
             s->acc_meas[i] = s->acc_on ? qb_accel_read(&s->acc[i], s->af[i]) : 0.0;
         }
-        qbsim_operator_signals(s, t);
         return;
     }
     for (i = 0; i < 2; ++i) {
@@ -296,8 +299,6 @@ static void sample(qb_sim *s)
         s->rfob_est[i] = s->rfob_on ? qb_rfob_step(&s->rfob[i], s->tau_cmd[i], s->v_est[i], s->tau_ff[i]) : 0.0;
         (void)qb_actuator_command(&s->act[i], s->tau_cmd[i]);
     }
-    /* the prescribed signals on this period's grid (constant ones were filled at init) */
-    qbsim_operator_signals(s, t);
 }
 
 /* ---------------------------------------------------------------------- public API ---- */
