@@ -170,19 +170,42 @@ static double dp_step(qb_sim *s, int side, const int *mode, double t, double h, 
     return err;
 }
 
-/* The dense output at fraction u of the step (t, h) from X with the stages K. */
-static void dense(int N, double h, double u, const double *X, double K[7][NX], double *out)
+/* The dense output's weights at fraction u: out = X + h sum_j q_j K_j. */
+static void dense_weights(double u, double q[7])
 {
-    double q[7];
-    int i, j;
+    int j;
     for (j = 0; j < 7; ++j)
         q[j] = u * (DP_P[j][0] + u * (DP_P[j][1] + u * (DP_P[j][2] + u * DP_P[j][3])));
+}
+
+/* The dense output with the weights q (dense_weights) of the step h from X, stages K. */
+static void dense_at(int N, double h, const double q[7], const double *X, double K[7][NX], double *out)
+{
+    int i, j;
     for (i = 0; i < N; ++i) {
         double acc = 0.0;
         for (j = 0; j < 7; ++j)
             acc += q[j] * K[j][i];
         out[i] = X[i] + h * acc;
     }
+}
+
+/* The dense output at fraction u of the step (t, h) from X with the stages K. */
+static void dense(int N, double h, double u, const double *X, double K[7][NX], double *out)
+{
+    double q[7];
+    dense_weights(u, q);
+    dense_at(N, h, q, X, K, out);
+}
+
+/* 1 when a mode of this side can change: the slave with a wall (contact, clamp), a
+ * saturated-linear friction (its regions).  Otherwise natural_modes always returns the
+ * held modes, so the steps need no check. */
+static int has_modes(const qb_sim *s, int side)
+{
+    const qb_plant *b = &s->plant[side];
+    return (side == S && s->p->env.type != QB_ENV_NONE) ||
+           (b->has_fric && b->p->friction_model == QB_FRICTION_LINEAR_SATURATED);
 }
 
 /* The first u in [a, b] where mode m's event function reaches 0 on the dense output
@@ -288,6 +311,12 @@ static int side_period(qb_sim *s, int side)
     int *mode = s->ode_mode[side], have_k1 = 0, n_ev = 0, rejected = 0, rc = 0;
     int64_t *count = s->n_ode[side], n_steps = 0;
     double t_join = next_join(s, side, 0.0, T);
+    /* the interior check points' dense weights, once per period */
+    const int modal = has_modes(s, side);
+    double qc[N_SUB_CHECK - 1][7];
+    int qi;
+    for (qi = 1; qi < N_SUB_CHECK; ++qi)
+        dense_weights((double)qi / N_SUB_CHECK, qc[qi - 1]);
     memcpy(X, s->ode_x[side], sizeof X);
     while (t < T) {
         double hh = h, err;
@@ -327,8 +356,11 @@ static int side_period(qb_sim *s, int side)
             h = fmax(hh * fmax(0.2, 0.9 * pow(err, -0.2)), hmin);
             continue;
         }
-        natural_modes(s, side, mode, Y, nat);
-        if (n_ev < MAX_EVENTS) {
+        if (modal)
+            natural_modes(s, side, mode, Y, nat);
+        else
+            memcpy(nat, mode, sizeof nat);
+        if (modal && n_ev < MAX_EVENTS) {
             /* the modes at the step's end and at 3 interior points of the dense output, so
              * that a crossing and its return inside one step (a short bounce) are seen */
             int q, natq[N_MODES];
@@ -336,7 +368,7 @@ static int side_period(qb_sim *s, int side)
                 const double ua = (double)(q - 1) / N_SUB_CHECK, ub = (double)q / N_SUB_CHECK;
                 if (q < N_SUB_CHECK) {
                     double Z[NX];
-                    dense(N, hh, ub, X, K, Z);
+                    dense_at(N, hh, qc[q - 1], X, K, Z);
                     natural_modes(s, side, mode, Z, natq);
                 } else {
                     memcpy(natq, nat, sizeof nat);
