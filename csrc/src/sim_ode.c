@@ -74,8 +74,11 @@ static double clamp_g(const qb_env_params *e, double th, double om)
 static double ext_torque(qb_sim *s, int side, const int *mode, double t, const double *x, double tau_net)
 {
     const qb_plant *b = &s->plant[side];
-    const double thc = qb_plant_output(b, x, QB_PLANT_OUT_TH_CONTACT, 0.0, 0.0);
-    const double omc = qb_plant_output(b, x, QB_PLANT_OUT_OM_CONTACT, 0.0, 0.0);
+    double thc, omc;
+    if (side == S && (!mode[MODE_CONTACT] || mode[MODE_CLAMP])) /* off the wall, or clamped */
+        return 0.0;
+    thc = qb_plant_output(b, x, QB_PLANT_OUT_TH_CONTACT, 0.0, 0.0);
+    omc = qb_plant_output(b, x, QB_PLANT_OUT_OM_CONTACT, 0.0, 0.0);
     if (side == M) {
         const double tk = (double)s->k * s->p->ts;
         double thi = 0.0, thid = 0.0, tauh = 0.0, unused;
@@ -86,8 +89,6 @@ static double ext_torque(qb_sim *s, int side, const int *mode, double t, const d
         return qb_plant_contact_torque(b, x, tau_net,
                                        qb_operator_torque(&s->p->op, thc, omc, thi, thid, tauh));
     }
-    if (!mode[MODE_CONTACT] || mode[MODE_CLAMP])
-        return 0.0;
     return -env_force(&s->p->env, thc, omc);
 }
 
@@ -213,7 +214,7 @@ static int has_modes(const qb_sim *s, int side)
 static double locate(const qb_sim *s, int side, int m, int hv, int nv, double h, const double *X,
                      double K[7][NX], double a, double b)
 {
-    const int N = s->plant[side].n + 1;
+    const int N = s->plant[side].n; /* the event functions read the plant's states only */
     double fa, fb, Z[NX];
     int it, last = 0;
     dense(N, h, a, X, K, Z);
@@ -368,8 +369,8 @@ static int side_period(qb_sim *s, int side)
                 const double ua = (double)(q - 1) / N_SUB_CHECK, ub = (double)q / N_SUB_CHECK;
                 if (q < N_SUB_CHECK) {
                     double Z[NX];
-                    dense_at(N, hh, qc[q - 1], X, K, Z);
-                    natural_modes(s, side, mode, Z, natq);
+                    dense_at(N - 1, hh, qc[q - 1], X, K, Z); /* the plant's states: */
+                    natural_modes(s, side, mode, Z, natq);  /* all the modes read */
                 } else {
                     memcpy(natq, nat, sizeof nat);
                 }
