@@ -62,6 +62,15 @@ def test_subset_equals_the_full_run(cases):
                 assert got[k].dtype == full[k].dtype and np.array_equal(got[k], full[k], equal_nan=True), (label, k)
 
 
+def test_a_signal_not_logged_is_named(cases):
+    _, cfg, d = cases[0]
+    for run in (simulate(cfg, d, signals=["th_m"]), next(iter_chunks(cfg, d, signals=["th_m"]))):
+        with pytest.raises(KeyError, match="'tau_fb_m': a signal this run did not log \\(logged: th_m\\)"):
+            run["tau_fb_m"]
+        with pytest.raises(KeyError, match="^'nope'$"):
+            run["nope"]
+
+
 def test_chunks_of_a_subset_equal_the_full_run(cases):
     label, cfg, d = cases[1]  # semi-implicit Euler
     full = simulate(cfg, d, signals=LOG_SIGNAL_NAMES)

@@ -286,10 +286,23 @@ def _output_array(n_cols: int, rows: int) -> np.ndarray:
     return np.empty((n_cols, rows))
 
 
+class RunLog(dict):
+    """The logged columns of a run (a dict of str -> numpy.ndarray).  Asking for a known
+    signal that was not logged raises a KeyError that says so (and how to log it)."""
+
+    def __missing__(self, key):
+        if key in LOG_SIGNAL_NAMES:
+            raise KeyError(
+                f"{key!r}: a signal this run did not log (logged: {', '.join(self)}); "
+                f"add it to [log] signals, or pass signals=[...] to simulate()"
+            )
+        raise KeyError(key)
+
+
 def _columns(out: np.ndarray, rows: int, logged: tuple, names: tuple) -> dict:
     """The columns ``names`` of an output buffer whose rows are the signals ``logged``."""
     col = {n: i for i, n in enumerate(logged)}
-    res = {name: out[col[name], :rows] for name in names}
+    res = RunLog((name, out[col[name], :rows]) for name in names)
     if "contact" in res:
         res["contact"] = res["contact"] > 0.5
     return res
@@ -446,7 +459,7 @@ def iter_chunks(config, design=None, *, chunk_rows: int = DEFAULT_CHUNK_ROWS, st
     while L.qb_sim_samples_done(state) < n_samples:
         rc = L.qb_sim_run_chunk(state, _ptr(out), chunk_rows, ctypes.byref(done))
         got = int(done.value)
-        res = {k: v.copy() for k, v in _columns(out, got, logged, names).items()}
+        res = RunLog((k, v.copy()) for k, v in _columns(out, got, logged, names).items())
         if rc != N.QB_OK:
             if stats is not None:
                 L.qb_sim_stats(state, stats)
