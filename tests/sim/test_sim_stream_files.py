@@ -87,10 +87,11 @@ def test_files_equal_the_run(tmp_path, monkeypatch, signals):
             assert doc[group][k] == pytest.approx(v, rel=1e-12), (group, k)
     assert doc["input_oscillation"] == pytest.approx(want["input_oscillation"], rel=1e-12)
     assert doc["duration"] == float(ref["t"][-1])
-    # the figures: every signal, decimated online to at most FIGURE_POINTS rows
+    # the figures: what the run logged (the files' columns, the metrics' and the figures'
+    # signals), decimated online to at most FIGURE_POINTS rows
     stride = -(-n // 100)
-    assert set(drawn) == set(ref) and len(drawn["t"]) <= 100
-    for k in ref:
+    assert set(drawn) == {*cols, *core.METRIC_SIGNALS, *simmod.RUN_FIGURE_SIGNALS} and len(drawn["t"]) <= 100
+    for k in drawn:
         assert np.array_equal(drawn[k], ref[k][::stride], equal_nan=True), k
 
 

@@ -18,7 +18,10 @@ import numpy as np
 from .._io import save_figure
 from .metrics import error_signals
 
-__all__ = ["run_figures", "plot_run", "comparison_figure", "plot_comparison"]
+__all__ = ["RUN_FIGURE_SIGNALS", "run_figures", "plot_run", "comparison_figure", "plot_comparison"]
+
+#: The logged signals :func:`run_figures` draws (the comparison figures draw the first seven).
+RUN_FIGURE_SIGNALS = ("t", "th_m", "th_s", "rfob_m", "rfob_s", "tau_fb_m", "tau_fb_s", "tau_applied_m", "tau_applied_s")
 
 _LEGEND = {"loc": "upper left", "bbox_to_anchor": (1.02, 1.0), "borderaxespad": 0.0, "fontsize": 7}
 # wide and light under the thin dashed commands on top, so both stay visible

@@ -54,8 +54,11 @@ def _scenario_dir() -> Path:
 
 def _run(cfg, d):
     from ..sim import simulate
+    from ..sim.core import METRIC_SIGNALS
 
-    run = simulate(cfg, d)
+    # the metrics' signals (the comparison figures draw a subset of them), whatever the
+    # scenario's [log] chooses for its files
+    run = simulate(cfg, d, signals=METRIC_SIGNALS)
     return run, metrics(run, cfg.timing.ts), cfg
 
 

@@ -18,7 +18,7 @@ import numpy as np
 
 from .._errors import ParameterError, check_finite_document
 from .._io import staged_output_dir, write_atomic
-from .figures import plot_run
+from .figures import RUN_FIGURE_SIGNALS, plot_run
 from .metrics import OnlineMetrics
 from .scenarios import load_experiment, method_config
 
@@ -153,6 +153,16 @@ class Decimator:
         return {k: np.concatenate(v) for k, v in self._parts.items()}
 
 
+def _signals_needed(columns) -> tuple:
+    """The signals a ``simulate --out`` run logs: the files' ``columns``, and what the
+    online metrics and the figures read, in the core's column order."""
+    from ..sim.config import LOG_SIGNAL_NAMES
+    from ..sim.core import METRIC_SIGNALS
+
+    want = {*columns, *METRIC_SIGNALS, *RUN_FIGURE_SIGNALS}
+    return tuple(n for n in LOG_SIGNAL_NAMES if n in want)
+
+
 def simulate_to_dir(scenario, out_dir, method: int | None = None, realization: str | None = None) -> list[str]:
     """Simulate ``scenario`` and write into ``out_dir``:
 
@@ -190,7 +200,7 @@ def simulate_to_dir(scenario, out_dir, method: int | None = None, realization: s
         acc = OnlineMetrics(cfg.timing.ts)
         keep = Decimator(cfg.timing.n_rows, FIGURE_POINTS)
         with SignalWriter(stage / "signals.csv", stage / "signals.parquet", stage / "signals.npz", cfg.log.columns) as w:
-            for chunk in iter_chunks(cfg, d, chunk_rows=CHUNK_ROWS):
+            for chunk in iter_chunks(cfg, d, chunk_rows=CHUNK_ROWS, signals=_signals_needed(cfg.log.columns)):
                 w.write(chunk)
                 acc.update(chunk)
                 keep.update(chunk)

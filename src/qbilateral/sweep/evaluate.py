@@ -172,6 +172,7 @@ def _metrics_row(run: dict, ts: float) -> dict:
 
 def _evaluate_point(ctx: dict, i: int, values: dict, designs: dict) -> dict:
     from ..sim import ScenarioConfig, SimulationDiverged, simulate
+    from ..sim.core import METRIC_SIGNALS
     from .spec import design_request
 
     t0 = time.perf_counter()
@@ -190,7 +191,7 @@ def _evaluate_point(ctx: dict, i: int, values: dict, designs: dict) -> dict:
                 if rec["unstable"]:
                     row.update(status="unstable", error=rec["unstable"])
                 else:
-                    run = simulate(cfg, _Controller(rec))
+                    run = simulate(cfg, _Controller(rec), signals=METRIC_SIGNALS)  # only what the metrics read
                     met = _metrics_row(run, cfg.timing.ts)
                     del run  # the log goes now: only the metrics are kept
                     row.update({k: v for k, v in met.items() if k in compute})
