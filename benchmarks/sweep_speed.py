@@ -4,8 +4,9 @@ The workload is the reference problem (benchmarks/reference_problem.toml: 2ch MI
 semi-implicit Euler) swept over ``noise.seed`` (a scenario key: one design for every point),
 metrics only (RMS/max errors and input oscillation; no log is kept).  Printed side by side:
 
-* the sequential baseline: a plain loop of ``simulate(cfg, d)`` and ``metrics(run)`` over the
-  same points with one design (what a script without the sweep would do) [points/s];
+* the sequential baseline: a plain loop of ``simulate(cfg, d, signals=METRIC_SIGNALS)`` and
+  ``metrics(run)`` over the same points with one design (what a script without the sweep
+  would do; logging the signals the metrics read, as a sweep point does) [points/s];
 * the sweep in this process (``workers=1``): its per-point overhead (spec expansion and
   validation, the design cache, chunking, the Parquet store) as a share of one run, goal
   under 5 %;
@@ -63,13 +64,15 @@ def _sequential(spec) -> float:
     metrics per point (the scenario built from its dict, as a script would)."""
     from qbilateral.experiments.metrics import metrics
     from qbilateral.sim import ScenarioConfig, design_for, simulate
+    from qbilateral.sim.core import METRIC_SIGNALS
 
     docs = [spec.point_doc(i) for i in range(spec.n_points)]
     t0, c0 = time.perf_counter(), time.process_time()
     d = design_for(ScenarioConfig.from_dict(docs[0], base_dir=spec.base_dir))
     for doc in docs:
         cfg = ScenarioConfig.from_dict(doc, base_dir=spec.base_dir)
-        metrics(simulate(cfg, d), cfg.timing.ts)
+        # the signals the metrics read, as a sweep point logs them
+        metrics(simulate(cfg, d, signals=METRIC_SIGNALS), cfg.timing.ts)
     return time.perf_counter() - t0, time.process_time() - c0
 
 
