@@ -188,7 +188,8 @@ int qb_sim_run_counted(const qb_sim_params *p, double *work, int64_t work_len, d
                        int64_t n_rows, int64_t *rows_done, int64_t *n_general);
 /** qb_sim_run, also reporting QB_SIM_N_STATS counters in stats (may be NULL): RK4 sub-steps
  *  of the general path (master, slave), then for the adaptive integrator steps tried,
- *  steps rejected and events located (master, slave each).  For tests and benchmarks. */
+ *  steps rejected and events located (master, slave each; an event is a located crossing
+ *  or a join of the operator's input made a step end, sim_ode.c).  For tests and benchmarks. */
 #define QB_SIM_N_STATS 8
 int qb_sim_run_stats(const qb_sim_params *p, double *work, int64_t work_len, double *out,
                      int64_t n_rows, int64_t *rows_done, int64_t *stats);

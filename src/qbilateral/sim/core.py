@@ -342,7 +342,8 @@ def run_stats(config, design=None, *, signals=None) -> tuple:
         The logged signals (``signals`` as in :func:`simulate`), and ``{"general": (m, s), "steps": (m, s), "rejected": (m, s),
         "events": (m, s)}``: RK4 sub-steps of the stage-by-stage path, and for
         ``timing.integrator = "adaptive"`` the Dormand-Prince steps tried, rejected and the
-        events located (wall crossings, no-pull force zeros, friction region changes),
+        events located (wall crossings, no-pull force zeros, friction region changes, and
+        the joins of the operator's input that were made step ends),
         master and slave.
     """
     stats = (ctypes.c_int64 * N.N_STATS)()
