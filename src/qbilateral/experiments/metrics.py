@@ -23,7 +23,7 @@ the run: equal to :func:`metrics` of the whole log to rounding (tests/sim/test_s
 
 The high-pass is the Butterworth biquad of ``scipy.signal.butter`` (bilinear transform with
 the cutoff prewarped), written here in closed form and run through the C core's state-space
-block (:func:`qbilateral.sim.ss_filter`): scipy.signal would cost a simulation 50-70 MB of
+block (:func:`qbilateral.sim.ss_filter`): scipy.signal would cost a simulation 46 MB of
 resident memory (it imports scipy.stats, optimize, interpolate, ...) for one filter.  It
 equals butter + sosfilt to rounding (tests/unit/test_metrics_highpass.py).
 """
@@ -96,14 +96,12 @@ class _HighPass:
 
     def __init__(self, cutoff_hz: float, dt: float):
         self.abcd = _biquad_state_space(*highpass_biquad(cutoff_hz, dt))
-        self.state = None
+        self.state = np.zeros(4)  # ss_filter's state (2 n_states): at rest
 
     def __call__(self, x) -> np.ndarray:
         from ..sim import ss_filter
 
         x = np.ascontiguousarray(x, dtype=float).reshape(-1, 1)
-        if self.state is None:
-            self.state = np.zeros(4)
         return ss_filter(*self.abcd, x, state=self.state)[:, 0]
 
 

@@ -104,15 +104,13 @@ class SignalWriter:
         """Finish the files (the Parquet footer, the npz unless ``complete`` is false: the
         run failed and its output set is dropped) and remove the raw columns."""
         try:
+            for f in self._raw:
+                f.close()  # flushed: the npz reads them back
             self._pq.close()
             self._csv_file.close()
-            for f in self._raw:
-                f.close()
             if complete:
                 self._write_npz()
         finally:
-            for f in self._raw:
-                f.close()
             for rp in self._raw_paths:
                 rp.unlink(missing_ok=True)
 
