@@ -409,6 +409,11 @@ QBSIM_INTERNAL void qbsim_pwl_master_band_init(qb_sim *s);
 /* sim_pwl.c: RK4 over the period with the saturated-linear friction model
  * (QBSIM_FAST_LINEAR_SATURATED). */
 QBSIM_INTERNAL void qbsim_integrate_rk4_pwl(qb_sim *s);
+/* expm.c: E = e^A for an n x n row-major A (n <= QBSIM_EXPM_MAX), scaling and squaring
+ * with Pade approximants (Higham 2005).  Returns 0, or -1 (n out of range, a non-finite
+ * entry or result, a singular Pade denominator).  For init-time use only (O(n^3)). */
+#define QBSIM_EXPM_MAX 24
+QBSIM_INTERNAL int qbsim_expm(int n, const double *A, double *E);
 /* sim_ode.c: the adaptive integrator's initial state and modes (after the plant blocks). */
 QBSIM_INTERNAL void qbsim_adaptive_init(qb_sim *s);
 /* sim_ode.c: both sides over the period, Dormand-Prince 5(4) with events; QB_OK or
