@@ -78,20 +78,37 @@ def test_cli_start_loads_no_heavy_library(tmp_path, args):
     assert not _cli_modules(tmp_path, *args) & set(HEAVY)
 
 
-@pytest.mark.parametrize("preset", ["4ch-dob", "2ch-mimo-divided"])
+@pytest.mark.parametrize("preset", ["4ch-dob", "2ch-miso", "2ch-mimo", "2ch-miso-divided", "2ch-mimo-divided"])
 def test_design_command_imports_only_what_the_design_needs(tmp_path, preset):
-    """``qbilateral design PRESET --json`` needs sympy (the exact synthesis), numpy and
-    scipy.linalg (balancing, the sampled-loop check); not python-control, matplotlib,
-    scipy.signal, pyarrow, dask or tqdm.  (The 4ch path and the divided MIMO path.)"""
+    """``qbilateral design PRESET --json`` needs python-flint (the exact synthesis), numpy
+    and scipy.linalg (balancing, the sampled-loop check); not sympy (0.3 s of import: the
+    exact layer is FLINT's, sympy only makes the sympy forms, LaTeX), mpmath, python-control,
+    matplotlib, scipy.signal, pyarrow, dask or tqdm.  Every preset (their exact paths differ)."""
     out = tmp_path / "modules.json"
     p = _python(CLI_PROBE, str(out), "design", preset, "--json")
     assert p.returncode == 0, p.stderr
     assert json.loads(p.stdout)["preset"] == preset
     modules = set(json.loads(out.read_text()))
     tops = {m.split(".")[0] for m in modules}
-    assert {"sympy", "numpy"} <= tops  # the probe sees the imports (the design ran)
-    assert not tops & {"control", "matplotlib", "pyarrow", "dask", "distributed", "tqdm"}
+    assert {"flint", "numpy"} <= tops  # the probe sees the imports (the design ran)
+    assert not tops & {"sympy", "mpmath", "control", "matplotlib", "pyarrow", "dask", "distributed", "tqdm"}
     assert "scipy.signal" not in modules
+
+
+def test_custom_q_and_unsampled_designs_import_no_sympy(tmp_path):
+    """The other design paths: a --q-file Q (the parser builds the elements itself, never
+    through sympy) and ``design(..., ts=None)`` (no discretization, no sampled-loop check)."""
+    q = tmp_path / "q.json"
+    qp = "(2*700**2*s + 700**3)/(s**3 + 1400*s**2 + 2*700**2*s + 700**3)"
+    q.write_text(json.dumps({"Q": [[0, "-" + qp], ["-" + qp, 0]]}))
+    out = tmp_path / "modules.json"
+    p = _python(CLI_PROBE, str(out), "design", "2ch-miso", "--json", "--q-file", str(q))
+    assert p.returncode == 0, p.stderr
+    assert json.loads(p.stdout)["controller"]["order"] == 2
+    tops = {m.split(".")[0] for m in json.loads(out.read_text())}
+    assert "flint" in tops and not tops & {"sympy", "mpmath"}
+    tops = _modules_after("from qbilateral import design\nfor p in ('2ch-mimo', '2ch-miso-divided'): design(p, ts=None).to_dict()")
+    assert "flint" in tops and not tops & {"sympy", "mpmath"}
 
 
 def test_first_use_of_a_name_imports_its_module():

@@ -30,12 +30,11 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.linalg as sla
-import sympy as sp
-from sympy.polys.matrices import DomainMatrix
+from flint import fmpq
 
 from .._errors import ParameterError
 from ..design import _rational as R
+from ..design._qs import RationalMatrix, qq_eye, qq_hstack, qq_matrix, qq_vstack
 from ..design.plants import Actuator
 from ..design.result import ControllerDesign
 from ..device import Device, RigidSide
@@ -84,9 +83,9 @@ def selector_exact(inputs) -> list:
     rows = []
     valid = f"a sensor of {SENSORS}, a difference of two ('th_m - th_s') or a scaled one ('th_m - 0.5 th_s')"
     for name in inputs:
-        row = [sp.Integer(0)] * len(SENSORS)
+        row = [fmpq(0)] * len(SENSORS)
         parts = [p.strip() for p in str(name).split(" - ")]
-        coef = sp.Integer(1)
+        coef = fmpq(1)
         if len(parts) == 2 and " " in parts[1]:
             text, parts[1] = parts[1].split(" ", 1)
             try:
@@ -97,7 +96,7 @@ def selector_exact(inputs) -> list:
                 raise ParameterError("controller input", name, valid)
         if len(parts) not in (1, 2) or any(p not in SENSORS for p in parts) or (len(parts) == 2 and parts[0] == parts[1]):
             raise ParameterError("controller input", name, valid)
-        row[SENSORS.index(parts[0])] = sp.Integer(1)
+        row[SENSORS.index(parts[0])] = fmpq(1)
         if len(parts) == 2:
             row[SENSORS.index(parts[1])] = -coef
         rows.append(row)
@@ -109,7 +108,7 @@ def selector(inputs) -> np.ndarray:
     return np.array([[float(v) for v in row] for row in selector_exact(inputs)], dtype=float).reshape(len(inputs), len(SENSORS))
 
 
-def _selector_exact(inputs) -> DomainMatrix:
+def _selector_exact(inputs) -> RationalMatrix:
     return R.matrix([[R.FIELD(v) for v in row] for row in selector_exact(inputs)])
 
 
@@ -136,18 +135,18 @@ class ExactLoop:
     noise_names : names of the xi columns.
     """
 
-    H: DomainMatrix
-    S: DomainMatrix
-    Q_real: DomainMatrix
-    Q2_real: DomainMatrix | None
-    u_from_d: DomainMatrix
-    u_from_noise: DomainMatrix
-    z_from_d: DomainMatrix
-    z_from_noise: DomainMatrix
-    bilateral: DomainMatrix
+    H: RationalMatrix
+    S: RationalMatrix
+    Q_real: RationalMatrix
+    Q2_real: RationalMatrix | None
+    u_from_d: RationalMatrix
+    u_from_noise: RationalMatrix
+    z_from_d: RationalMatrix
+    z_from_noise: RationalMatrix
+    bilateral: RationalMatrix
     noise_names: tuple
-    contact_from_d: DomainMatrix | None = None
-    contact_from_noise: DomainMatrix | None = None
+    contact_from_d: RationalMatrix | None = None
+    contact_from_noise: RationalMatrix | None = None
 
     def maps(self) -> dict:
         """Named maps for reports (``bilateral``, ``sensitivity``, ``Q_real``, ...)."""
@@ -183,7 +182,7 @@ def exact_loop(
     Q2_real = None
     if "C2" in design.parts:
         k2 = design.parts["C2"].shape[1]
-        Gy2 = DomainMatrix(Gy.to_list()[-k2:], (k2, 2), R.FIELD)
+        Gy2 = R.matrix(Gy.to_list()[-k2:])
         Q2_real = S * design.parts["C2"] * Gy2
     SC = S * C
     u_d, u_xi = -(SC * (L * pm.Gd)), -SC
@@ -195,9 +194,9 @@ def exact_loop(
     # [u1 + beta d2, beta u2 + d1]: each side's command against the other side's (scaled) reaction
     T = R.diag([R.FIELD(1), R.FIELD(beta)])
     swap = R.matrix([[0, beta], [1, 0]])
-    top = DomainMatrix.hstack(pos_diff * w_d, pos_diff * w_xi)
-    bottom = DomainMatrix.hstack(T * u_d + swap, T * u_xi)
-    bil = DomainMatrix.vstack(top, bottom)
+    top = R.hstack(pos_diff * w_d, pos_diff * w_xi)
+    bottom = R.hstack(T * u_d + swap, T * u_xi)
+    bil = R.vstack(top, bottom)
     names = tuple(f"xi[{n}]" for n in design.inputs)
     assert bil.shape == (3, 2 + n_xi)
     return ExactLoop(H, S, Q_real, Q2_real, u_d, u_xi, z_d, z_xi, bil, names, w_d, w_xi)
@@ -278,24 +277,23 @@ def exact_characteristic_polynomial(
     """
     from fractions import Fraction
 
-    from sympy import QQ
-
     real = design.realization
-    w = QQ(int(real.w_ref.p), int(real.w_ref.q))
-    Ap, Bp, Cp, Dp = exact_plant_ss(true_device(design, master, slave, device), w)
-    M = lambda rows, shape: DomainMatrix(rows, shape, QQ)  # noqa: E731
-    Lq = M([[QQ(int(v.p), int(v.q)) for v in row] for row in selector_exact(design.inputs)], (len(design.inputs), 4))
+    Ap, Bp, Cp, Dp = exact_plant_ss(true_device(design, master, slave, device), real.w_ref)
+    Lq = qq_matrix(selector_exact(design.inputs), len(design.inputs), 4)
     Ac, Bc, Cc, Dc = real.A, real.B, real.C, real.D
-    Minv = (DomainMatrix.eye(2, QQ) + Dc * Lq * Dp).inv()
+    try:
+        Minv = (qq_eye(2) + Dc * Lq * Dp).inv()
+    except ZeroDivisionError:
+        raise ParameterError("controller", design.preset, "a well-posed loop (I + D_c L D_p invertible)") from None
     Ku_p = -(Minv * Dc * Lq * Cp)
     Ku_c = -(Minv * Cc)
-    top = DomainMatrix.hstack(Ap + Bp * Ku_p, Bp * Ku_c) if real.order else Ap + Bp * Ku_p
+    top = qq_hstack(Ap + Bp * Ku_p, Bp * Ku_c) if real.order else Ap + Bp * Ku_p
     if real.order:
-        bottom = DomainMatrix.hstack(Bc * Lq * (Cp + Dp * Ku_p), Ac + Bc * Lq * Dp * Ku_c)
-        Acl = DomainMatrix.vstack(top, bottom)
+        bottom = qq_hstack(Bc * Lq * (Cp + Dp * Ku_p), Ac + Bc * Lq * Dp * Ku_c)
+        Acl = qq_vstack(top, bottom)
     else:
         Acl = top
-    return [Fraction(int(c.numerator), int(c.denominator)) for c in Acl.charpoly()]
+    return [Fraction(int(c.p), int(c.q)) for c in reversed(Acl.charpoly().coeffs())]
 
 
 def closed_loop_poles(
@@ -312,6 +310,8 @@ def _zoh_plant(device: Device, ts: float):
     blk = np.zeros((n + m, n + m))
     blk[:n, :n] = Ap * ts
     blk[:n, n:] = Bp * ts
+    import scipy.linalg as sla  # here: the exact loop maps (analysis) need no scipy
+
     E = sla.expm(blk)
     return E[:n, :n], E[:n, n:], ps.Cz, ps.Dzu
 

@@ -9,10 +9,10 @@ from __future__ import annotations
 
 
 import numpy as np
-from sympy.polys.matrices import DomainMatrix
 
 from .._io import save_figure
 from ..design import _rational as R
+from ..design._qs import RationalMatrix
 
 __all__ = [
     "frequency_grid",
@@ -34,7 +34,7 @@ def frequency_grid(w_ref: float, decades_below: float = 3.0, decades_above: floa
     return np.logspace(np.log10(w_ref) - decades_below, np.log10(w_ref) + decades_above, points)
 
 
-def frequency_response(M: DomainMatrix, omega, scale: float | None = None) -> np.ndarray:
+def frequency_response(M: RationalMatrix, omega, scale: float | None = None) -> np.ndarray:
     """Complex response ``M(j omega)``, shape ``(rows, cols, len(omega))``."""
     omega = np.asarray(omega, dtype=float)
     rows = M.to_list()
@@ -45,7 +45,7 @@ def frequency_response(M: DomainMatrix, omega, scale: float | None = None) -> np
     return out
 
 
-def max_difference(A: DomainMatrix, B: DomainMatrix, omega, scale: float | None = None) -> float:
+def max_difference(A: RationalMatrix, B: RationalMatrix, omega, scale: float | None = None) -> float:
     """Largest ``|A_ij(j w) - B_ij(j w)|`` over elements and the grid (and w = 0 when finite).
 
     Exactly zero when A and B are identical rational matrices.
@@ -107,7 +107,7 @@ def _set_phase_ticks(ax):
     ax.yaxis.set_major_locator(MultipleLocator(90 if hi - lo <= 720 else 180))
 
 
-def bode_figure(M: DomainMatrix, row_names, col_names, title: str, w_ref: float):
+def bode_figure(M: RationalMatrix, row_names, col_names, title: str, w_ref: float):
     """Bode magnitude [dB] and phase [deg] of every element of a map: one row of panels per
     output, one line per input (alternately solid and dashed), a shared legend below the
     panels (it covers no data).
@@ -140,13 +140,13 @@ def bode_figure(M: DomainMatrix, row_names, col_names, title: str, w_ref: float)
     return fig
 
 
-def plot_map(M: DomainMatrix, row_names, col_names, title: str, path: str, w_ref: float) -> str:
+def plot_map(M: RationalMatrix, row_names, col_names, title: str, path: str, w_ref: float) -> str:
     """Write :func:`bode_figure` of a map to ``path`` (PNG); returns ``path``."""
     save_figure(bode_figure(M, row_names, col_names, title, w_ref), path)
     return path
 
 
-def q_comparison_figure(design_q: DomainMatrix, realized_q: DomainMatrix, title: str, w_ref: float):
+def q_comparison_figure(design_q: RationalMatrix, realized_q: RationalMatrix, title: str, w_ref: float):
     """Design Q (the reference, solid) and realized Q (dashed), element by element:
     for each element ``Q[ij]`` a magnitude [dB] and a phase [deg] panel."""
     w = frequency_grid(w_ref)
@@ -179,7 +179,7 @@ def q_comparison_figure(design_q: DomainMatrix, realized_q: DomainMatrix, title:
     return fig
 
 
-def plot_q_comparison(design_q: DomainMatrix, realized_q: DomainMatrix, title: str, path: str, w_ref: float) -> str:
+def plot_q_comparison(design_q: RationalMatrix, realized_q: RationalMatrix, title: str, path: str, w_ref: float) -> str:
     """Write :func:`q_comparison_figure` to ``path`` (PNG); returns ``path``."""
     save_figure(q_comparison_figure(design_q, realized_q, title, w_ref), path)
     return path

@@ -26,10 +26,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from sympy import QQ
-from sympy.polys.matrices import DomainMatrix
+from flint import fmpq
 
 from ..design import _rational as R
+from ..design._qs import RationalMatrix, qq_matrix
 from ..device import Device
 from ..device.sides import INPUTS, OUTPUTS
 
@@ -56,13 +56,13 @@ class PlantMaps:
     Wu, Wd : contact points ``w`` from ``u`` and from ``d``.
     """
 
-    Gu: DomainMatrix
-    Gd: DomainMatrix
-    Wu: DomainMatrix
-    Wd: DomainMatrix
+    Gu: RationalMatrix
+    Gd: RationalMatrix
+    Wu: RationalMatrix
+    Wd: RationalMatrix
 
 
-def _rows(device: Device, rows, column: int, sign: int) -> DomainMatrix:
+def _rows(device: Device, rows, column: int, sign: int) -> RationalMatrix:
     T = [side.transfer_matrix().to_list() for side in device.sides()]
     zero = R.FIELD(0)
     out = []
@@ -148,13 +148,13 @@ def plant_ss(device: Device) -> PlantStateSpace:
 
 
 def exact_plant_ss(device: Device, w_ref=None) -> tuple:
-    """``(A, Bu, Cz, Dzu)`` over QQ (DomainMatrix), exact, in the normalized variable
-    ``sigma = s / w_ref`` when ``w_ref`` (a QQ) is given: ``A / w_ref``, ``Bu / w_ref``
-    (the time scaling the exact characteristic polynomial uses)."""
-    mats = [[[[QQ(x.numerator, x.denominator) for x in row] for row in M] for M in side._exact_matrices()] for side in device.sides()]
-    A, Bu, _, Cz, Dzu, _, _, _, _ = _stack(device, mats, QQ(0), lambda M: M)
+    """``(A, Bu, Cz, Dzu)`` over Q (FLINT ``fmpq_mat``), exact, in the normalized variable
+    ``sigma = s / w_ref`` when ``w_ref`` (an exact rational) is given: ``A / w_ref``,
+    ``Bu / w_ref`` (the time scaling the exact characteristic polynomial uses)."""
+    mats = [[[[fmpq(x.numerator, x.denominator) for x in row] for row in M] for M in side._exact_matrices()] for side in device.sides()]
+    A, Bu, _, Cz, Dzu, _, _, _, _ = _stack(device, mats, fmpq(0), lambda M: M)
     n = len(A)
-    k = QQ(1) if w_ref is None else QQ(1) / w_ref
-    A = DomainMatrix([[x * k for x in row] for row in A], (n, n), QQ)
-    Bu = DomainMatrix([[x * k for x in row] for row in Bu], (n, 2), QQ)
-    return A, Bu, DomainMatrix(Cz, (4, n), QQ), DomainMatrix(Dzu, (4, 2), QQ)
+    k = fmpq(1) if w_ref is None else 1 / fmpq(w_ref)
+    A = qq_matrix([[x * k for x in row] for row in A], n, n)
+    Bu = qq_matrix([[x * k for x in row] for row in Bu], n, 2)
+    return A, Bu, qq_matrix(Cz, 4, n), qq_matrix(Dzu, 4, 2)

@@ -86,7 +86,7 @@ def _common_denominator(rows) -> list:
     den = R.RING(1)
     for row in rows:
         for e in row:
-            den = den.lcm(e.denom)
+            den = R.lcm(den, e.denom)
     return R.numer_denom_coeffs(R.FIELD(den))[0]
 
 

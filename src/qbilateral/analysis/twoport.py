@@ -32,10 +32,10 @@ computed exactly (docs/two-port.md, "Sampled two-port").
 from __future__ import annotations
 
 import numpy as np
-from sympy.polys.matrices import DomainMatrix
 
 from .._errors import ParameterError, check_int_range
 from ..design import _rational as R
+from ..design._qs import RationalMatrix
 from .closedloop import _controller_float, _selector_exact, _zoh_plant, selector, true_device
 from .frequency import frequency_response
 from .interconnection import plant_maps, plant_ss
@@ -67,7 +67,7 @@ def hybrid_from_admittance(y11, y12, y21, y22):
     return 1 / y11, -y12 / y11, -y21 / y11, -(y11 * y22 - y12 * y21) / y11
 
 
-def exact_hybrid(design, master=None, slave=None, *, device=None) -> DomainMatrix:
+def exact_hybrid(design, master=None, slave=None, *, device=None) -> RationalMatrix:
     """The exact hybrid matrix ``H(s)`` (2 x 2 over Q(s)) of ``design`` with the true plant.
 
     Solved with the hybrid terminations themselves (the master's contact velocity ``V_h``
@@ -103,7 +103,7 @@ def exact_hybrid(design, master=None, slave=None, *, device=None) -> DomainMatri
     return R.matrix(h)
 
 
-def ideal_hybrid(position_scale: float = 1.0, force_scale: float = 1.0) -> DomainMatrix:
+def ideal_hybrid(position_scale: float = 1.0, force_scale: float = 1.0) -> RationalMatrix:
     """The ideal hybrid matrix of a teleoperator scaled as docs/scaling.md (exact):
     ``th_m - alpha th_s -> 0`` (``alpha = position_scale``: ``V_e = V_h / alpha``) and
     ``d_m + beta d_s -> 0`` (``beta = force_scale``: ``F_h = beta F_e``), so
@@ -123,7 +123,7 @@ def design_scales(design) -> tuple:
     return float(p.get("position_scale", 1.0) or 1.0), float(p.get("force_scale", 1.0) or 1.0)
 
 
-def dc_hybrid(H: DomainMatrix) -> list:
+def dc_hybrid(H: RationalMatrix) -> list:
     """Exact values ``H(0)`` as fractions.Fraction (``None`` where an element has a pole at
     s = 0)."""
     out = []
@@ -135,7 +135,7 @@ def dc_hybrid(H: DomainMatrix) -> list:
     return out
 
 
-def hybrid_response(H: DomainMatrix, omega, w_ref: float | None = None) -> np.ndarray:
+def hybrid_response(H: RationalMatrix, omega, w_ref: float | None = None) -> np.ndarray:
     """``H(j omega)``, complex, shape ``(2, 2, len(omega))``."""
     return frequency_response(H, omega, w_ref)
 

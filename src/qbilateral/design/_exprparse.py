@@ -180,8 +180,7 @@ class _Parser:
                 self.fail(f"the power at position {pos} has degree {deg * abs(n)} > {MAX_DEGREE}")
             if bits * abs(n) > MAX_COEFF_BITS:
                 self.fail(f"the power at position {pos} has coefficients of over {MAX_COEFF_BITS} bits")
-            # x**0 = 1 (0**0 included, as sympy); a negative power as a division, which keeps
-            # the denominator normalized (sympy's FracElement ** -n leaves 1/(-s) as it is)
+            # x**0 = 1 (0**0 included, as sympy); a negative power as 1 / x**n
             value = self.R.FIELD(1) if n == 0 else base**n if n > 0 else self.R.FIELD(1) / base ** (-n)
             if self.peek()[0] == "op" and self.peek()[1] in ("**", "^"):
                 self.fail(f"chained powers at position {self.peek()[2]} (write a**(b*c) as one integer exponent)")

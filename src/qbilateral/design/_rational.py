@@ -1,13 +1,17 @@
-"""Exact rational-function algebra over Q(s).
+"""Exact rational-function algebra over Q(s): the package's one vocabulary for it.
 
 Everything the synthesis computes lives in the field ``Q(s)`` of rational functions with
-rational coefficients (sympy's ``QQ.frac_field(s)``): every element is kept as a coprime
-numerator/denominator pair, so a common factor such as the ``s^2`` of the divided-plant
-design is cancelled *exactly* at the moment it appears, never by a numerical ``minreal``.
+rational coefficients: every element is kept as a coprime numerator/denominator pair (the
+denominator monic), so a common factor such as the ``s^2`` of the divided-plant design is
+cancelled *exactly* at the moment it appears, never by a numerical ``minreal``.
 
-Matrices are sympy ``DomainMatrix`` objects over that field.  Floats given by users are
-turned into rationals through their shortest decimal representation (``5.1e-05`` becomes
-``51/1000000``), so the exact result is the one for the number the user typed.
+The elements and matrices are :class:`~qbilateral.design._qs.RationalFunction` and
+:class:`~qbilateral.design._qs.RationalMatrix` (FLINT's ``fmpq_poly`` through python-flint);
+matrices over Q are FLINT's ``fmpq_mat``.  sympy is imported only by the functions that
+return sympy objects (:func:`to_expr`, ``FIELD.to_sympy``, sympy input to :func:`from_expr`).
+Floats given by users are turned into rationals through their shortest decimal
+representation (``5.1e-05`` becomes ``51/1000000``), so the exact result is the one for the
+number the user typed.
 """
 
 from __future__ import annotations
@@ -18,11 +22,10 @@ from functools import reduce
 from typing import Iterable, Sequence
 
 import numpy as np
-import sympy as sp
-from sympy import QQ
-from sympy.polys.matrices import DomainMatrix
+from flint import fmpq, fmpq_poly
 
 from .._errors import ParameterError
+from ._qs import FIELD, RING, S, RationalFunction, RationalMatrix, poly_lcm, to_fmpq
 
 __all__ = [
     "s",
@@ -36,6 +39,8 @@ __all__ = [
     "eye",
     "zeros",
     "diag",
+    "hstack",
+    "vstack",
     "pseudo_inverse",
     "inverse",
     "entries",
@@ -49,20 +54,26 @@ __all__ = [
     "from_expr",
     "from_coeffs",
     "scale_frequency",
+    "lcm",
 ]
 
-#: The Laplace variable as a sympy symbol (for LaTeX and sympy forms).
-s = sp.Symbol("s")
-#: The field Q(s).
-FIELD = QQ.frac_field(s)
-#: The generator ``s`` as an element of :data:`FIELD`.
-S = FIELD.gens[0]
-#: The polynomial ring Q[s] that numerators and denominators live in.
-RING = FIELD.field.ring
+
+def __getattr__(name):
+    # ``s``, the Laplace variable as a sympy Symbol (for LaTeX and sympy forms), is made on
+    # first use: importing sympy costs about 0.3 s, which ``design --json`` does not pay
+    if name == "s":
+        import sympy as sp
+
+        return sp.Symbol("s")
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
-def exact(value, name: str = "value") -> sp.Rational:
-    """Exact rational for a user-given number (shortest decimal form of a float).
+def _is_sympy(value) -> bool:
+    return type(value).__module__.split(".")[0] == "sympy"
+
+
+def exact(value, name: str = "value") -> fmpq:
+    """Exact rational (``flint.fmpq``) for a user-given number (shortest decimal form of a float).
 
     Examples
     --------
@@ -71,63 +82,76 @@ def exact(value, name: str = "value") -> sp.Rational:
     """
     if isinstance(value, (bool, np.bool_)):
         raise ParameterError(name, value, "a real number (not a boolean)")
-    if isinstance(value, sp.Rational):
+    if isinstance(value, fmpq):
         return value
     if isinstance(value, Fraction):
-        return sp.Rational(value.numerator, value.denominator)
-    if isinstance(value, (int, np.integer)) and not isinstance(value, bool):
-        return sp.Rational(int(value))
+        return fmpq(value.numerator, value.denominator)
+    if isinstance(value, (int, np.integer)):
+        return fmpq(int(value))
+    if _is_sympy(value) and getattr(value, "is_Rational", False):
+        return fmpq(int(value.p), int(value.q))
     try:
         x = float(value)
     except (TypeError, ValueError):
         raise ParameterError(name, value, "a real number") from None
     if not np.isfinite(x):
         raise ParameterError(name, value, "a finite real number")
-    return sp.Rational(repr(x))
+    f = Fraction(repr(x))
+    return fmpq(f.numerator, f.denominator)
 
 
-def const(value, name: str = "value"):
+def const(value, name: str = "value") -> RationalFunction:
     """The constant ``value`` as an element of :data:`FIELD`."""
     return FIELD(exact(value, name))
 
 
 def is_element(e) -> bool:
     """True for an element of :data:`FIELD`."""
-    return getattr(e, "field", None) == FIELD.field
+    return isinstance(e, RationalFunction)
 
 
-def matrix(rows: Sequence[Sequence]) -> DomainMatrix:
-    """DomainMatrix over :data:`FIELD` from nested lists of field elements or numbers."""
-    conv = [[e if is_element(e) else FIELD(e) for e in row] for row in rows]
-    return DomainMatrix(conv, (len(conv), len(conv[0]) if conv else 0), FIELD)
+def matrix(rows: Sequence[Sequence]) -> RationalMatrix:
+    """Matrix over :data:`FIELD` from nested lists of field elements or exact numbers."""
+    return RationalMatrix(rows)
 
 
-def eye(n: int) -> DomainMatrix:
-    return DomainMatrix.eye(n, FIELD)
+def eye(n: int) -> RationalMatrix:
+    return RationalMatrix.eye(n)
 
 
-def zeros(rows: int, cols: int) -> DomainMatrix:
-    return DomainMatrix.zeros((rows, cols), FIELD)
+def zeros(rows: int, cols: int) -> RationalMatrix:
+    return RationalMatrix.zeros(rows, cols)
 
 
-def diag(elements: Sequence) -> DomainMatrix:
+def diag(elements: Sequence) -> RationalMatrix:
     n = len(elements)
     return matrix([[elements[i] if i == j else FIELD(0) for j in range(n)] for i in range(n)])
 
 
-def entries(M: DomainMatrix) -> list[list]:
+def hstack(*mats: RationalMatrix) -> RationalMatrix:
+    """The matrices side by side (equal numbers of rows)."""
+    return RationalMatrix.hstack(*mats)
+
+
+def vstack(*mats: RationalMatrix) -> RationalMatrix:
+    """The matrices one above the other (equal numbers of columns)."""
+    return RationalMatrix.vstack(*mats)
+
+
+def entries(M: RationalMatrix) -> list[list]:
     """Nested list of the field elements of ``M`` (row-major)."""
     return M.to_list()
 
 
-def inverse(M: DomainMatrix, what: str = "matrix") -> DomainMatrix:
+def inverse(M: RationalMatrix, what: str = "matrix") -> RationalMatrix:
     """Exact inverse; a singular matrix raises :class:`ParameterError` naming ``what``."""
-    if M.det() == FIELD(0):
-        raise ParameterError(what, "singular", "invertible (its determinant is identically 0)")
-    return M.inv()
+    try:
+        return M.inv()
+    except ZeroDivisionError:
+        raise ParameterError(what, "singular", "invertible (its determinant is identically 0)") from None
 
 
-def pseudo_inverse(P: DomainMatrix, what: str = "P") -> DomainMatrix:
+def pseudo_inverse(P: RationalMatrix, what: str = "P") -> RationalMatrix:
     """Right Moore-Penrose pseudoinverse ``P^T (P P^T)^-1`` of an m x n matrix, n >= m ((13)).
 
     For a square invertible ``P`` this is ``P^-1``.
@@ -139,21 +163,24 @@ def pseudo_inverse(P: DomainMatrix, what: str = "P") -> DomainMatrix:
 
 
 def _rat(c) -> Fraction:
-    return Fraction(int(c.numerator), int(c.denominator))
+    return Fraction(int(c.p), int(c.q))
+
+
+def lcm(a: fmpq_poly, b: fmpq_poly) -> fmpq_poly:
+    """Monic least common multiple of two nonzero polynomials of Q[s] (denominators)."""
+    return poly_lcm(a, b)
 
 
 def numer_denom_coeffs(el) -> tuple[list[Fraction], list[Fraction]]:
     """Numerator and denominator coefficients, descending powers of s, denominator monic."""
     num, den = el.numer, el.denom
-    lc = _rat(den.LC) if den != RING(0) else Fraction(1)
-    ncoef = [_rat(c) / lc for c in (num.to_dense() if num != RING(0) else [QQ(0)])]
-    dcoef = [_rat(c) / lc for c in den.to_dense()]
-    return ncoef, dcoef
+    ncoef = [_rat(c) for c in reversed(num.coeffs())] if not num.is_zero() else [Fraction(0)]
+    return ncoef, [_rat(c) for c in reversed(den.coeffs())]
 
 
 def relative_degree(el) -> int | None:
     """deg(den) - deg(num); ``None`` for the zero function."""
-    if el.numer == RING(0):
+    if el.numer.is_zero():
         return None
     return el.denom.degree() - el.numer.degree()
 
@@ -171,12 +198,10 @@ def dc_value(el) -> float:
     return float(num[-1] / den[-1])
 
 
-def scale_frequency(el, w: sp.Rational):
-    """The element ``G(w * sigma)`` as a function of ``sigma`` (exact)."""
-    wq = QQ(int(w.p), int(w.q))
-    num = sum((RING(c) * (wq**k) * S.numer**k for k, c in enumerate(reversed(el.numer.to_dense()))), RING(0))
-    den = sum((RING(c) * (wq**k) * S.numer**k for k, c in enumerate(reversed(el.denom.to_dense()))), RING(0))
-    return FIELD(num) / FIELD(den)
+def scale_frequency(el, w) -> RationalFunction:
+    """The element ``G(w * sigma)`` as a function of ``sigma`` (exact; ``w`` a rational)."""
+    ws = fmpq_poly([0, to_fmpq(w)])
+    return RationalFunction(el.numer(ws), el.denom(ws))
 
 
 def evaluate(el, s_values, scale: float | None = None) -> np.ndarray:
@@ -193,12 +218,14 @@ def evaluate(el, s_values, scale: float | None = None) -> np.ndarray:
     return np.polyval(nc, x) / np.polyval(dc, x)
 
 
-def to_expr(el) -> sp.Expr:
-    """sympy expression in :data:`s`, factored over the rationals."""
+def to_expr(el):
+    """sympy expression in :data:`s`, factored over the rationals (imports sympy)."""
+    import sympy as sp
+
     return sp.factor(FIELD.to_sympy(el))
 
 
-def from_expr(expr, name: str = "Q") -> object:
+def from_expr(expr, name: str = "Q") -> RationalFunction:
     """Field element from a string or a sympy expression in ``s`` with rational coefficients.
 
     A string is read by the safe grammar of :func:`qbilateral.design._exprparse.parse_rational`
@@ -209,21 +236,23 @@ def from_expr(expr, name: str = "Q") -> object:
 
     if isinstance(expr, str):
         return parse_rational(expr, name)
-    if isinstance(expr, (bool, np.bool_)) or not isinstance(expr, (sp.Basic, int, float, Fraction, np.number)):
+    if isinstance(expr, (bool, np.bool_)) or not (_is_sympy(expr) or isinstance(expr, (int, float, Fraction, np.number))):
         raise ParameterError(name, expr, "a rational function of s (a string, a sympy expression or a number)")
-    if not isinstance(expr, sp.Basic):
+    if not _is_sympy(expr):
         return check_element(const(expr, name), name)
+    import sympy as sp
+
     expr = sp.nsimplify(expr, rational=True)
-    if expr.free_symbols - {s}:
+    if expr.free_symbols - {sp.Symbol("s")}:
         raise ParameterError(name, str(expr), "a rational function of s alone")
     try:
-        el = FIELD.from_sympy(sp.together(expr))
-    except Exception as exc:  # sympy raises CoercionFailed and others
+        el = FIELD.from_sympy(expr)
+    except Exception as exc:  # sympy raises PolynomialError and others
         raise ParameterError(name, str(expr), f"a rational function of s with rational coefficients ({exc})") from None
     return check_element(el, name)
 
 
-def from_coeffs(num: Iterable, den: Iterable, name: str = "Q"):
+def from_coeffs(num: Iterable, den: Iterable, name: str = "Q") -> RationalFunction:
     """Field element from coefficient lists in descending powers of s.
 
     Each list has at most ``MAX_DEGREE + 1`` entries (:mod:`._exprparse`); each coefficient
@@ -241,12 +270,10 @@ def from_coeffs(num: Iterable, den: Iterable, name: str = "Q"):
     num, den = lists["num"], lists["den"]
     if all(c == 0 for c in den):
         raise ParameterError(f"{name}.den", den, "a nonzero polynomial")
-    p = sum((FIELD(c) * S ** (len(num) - 1 - i) for i, c in enumerate(num)), FIELD(0))
-    q = sum((FIELD(c) * S ** (len(den) - 1 - i) for i, c in enumerate(den)), FIELD(0))
-    return check_element(p / q, name)
+    return check_element(RationalFunction(fmpq_poly(list(reversed(num))), fmpq_poly(list(reversed(den)))), name)
 
 
-def _coefficient(c, name: str) -> sp.Rational:
+def _coefficient(c, name: str) -> fmpq:
     """One coefficient of a coefficient list: a number or a decimal string, bounded."""
     from ._exprparse import MAX_COEFF_BITS, parse_rational
 
@@ -256,17 +283,17 @@ def _coefficient(c, name: str) -> sp.Rational:
         el = parse_rational(c, name)
         if el.denom.degree() > 0 or el.numer.degree() > 0:
             raise ParameterError(name, c, "a number")
-        return FIELD.to_sympy(el)
+        return el.numer.coeffs()[0] if not el.numer.is_zero() else fmpq(0)
     if isinstance(c, (int, np.integer)) and int(c).bit_length() > MAX_COEFF_BITS:
         raise ParameterError(name, f"an integer of {int(c).bit_length()} bits", f"at most {MAX_COEFF_BITS} bits")
     return exact(c, name)
 
 
 def _lcm_all(polys):
-    return reduce(lambda a, b: a.lcm(b), polys, RING(1))
+    return reduce(poly_lcm, polys, RING(1))
 
 
-def mcmillan_degree(M: DomainMatrix) -> int:
+def mcmillan_degree(M: RationalMatrix) -> int:
     """McMillan degree of a proper rational matrix: the degree of the least common
     denominator of all its minors, each minor in lowest terms (Smith-McMillan theory).
 
@@ -279,6 +306,6 @@ def mcmillan_degree(M: DomainMatrix) -> int:
     for k in range(1, min(rows, cols) + 1):
         for ri in itertools.combinations(range(rows), k):
             for ci in itertools.combinations(range(cols), k):
-                sub = DomainMatrix([[E[i][j] for j in ci] for i in ri], (k, k), FIELD)
+                sub = RationalMatrix([[E[i][j] for j in ci] for i in ri])
                 dens.append(sub.det().denom)
     return _lcm_all(dens).degree()

@@ -28,16 +28,15 @@ in the package's sign convention (``v = C y``, ``u = -v``) as a :class:`StateSpa
 from __future__ import annotations
 
 import numpy as np
-from sympy.polys.matrices import DomainMatrix
-
 from .._errors import ParameterError
 from . import _rational as R
+from ._qs import RationalMatrix
 from .realization import StateSpaceData, balance, discretize, exact_minimal_realization
 
 __all__ = ["dob_form_block", "dob_form_discrete"]
 
 
-def dob_form_block(design) -> DomainMatrix:
+def dob_form_block(design) -> RationalMatrix:
     """``G_dob`` over Q(s): inputs ``[tau_m, tau_s]`` (the torque fed back) and then the
     controller inputs of ``design``; outputs ``[tau_m, tau_s]``."""
     from .presets import formulation_plants
@@ -46,12 +45,12 @@ def dob_form_block(design) -> DomainMatrix:
     if f in ("miso", "mimo"):
         Q = design.design_q["Q"]
         (P,) = formulation_plants(design.device, f)
-        return DomainMatrix.hstack(Q, -(Q * R.pseudo_inverse(P)))
+        return R.hstack(Q, -(Q * R.pseudo_inverse(P)))
     if f in ("miso-divided", "mimo-divided"):
         Q1, Q2 = design.design_q["Q1"], design.design_q["Q2"]
         P1, P2 = formulation_plants(design.device, f)
         P1p = R.pseudo_inverse(P1)
-        return DomainMatrix.hstack(Q1, -((Q1 - Q2) * P1p), -(Q2 * P1p * R.pseudo_inverse(P2)))
+        return R.hstack(Q1, -((Q1 - Q2) * P1p), -(Q2 * P1p * R.pseudo_inverse(P2)))
     raise ParameterError("realization", "dob", "used with the 2ch presets (the 4ch baseline is already in DOB form)")
 
 

@@ -21,10 +21,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from sympy.polys.matrices import DomainMatrix
-
 from .._errors import check_quantity
 from . import _rational as R
+from ._qs import RationalMatrix
 from .plants import Actuator
 
 __all__ = ["FourChannelGains", "four_channel_controller", "four_channel_parts", "four_channel_side", "SIDE_INPUTS", "SIDE_OUTPUTS"]
@@ -93,7 +92,7 @@ def four_channel_parts(master: Actuator, slave: Actuator, gains: FourChannelGain
     return R.matrix(M_tau), R.matrix(M_th)
 
 
-def four_channel_controller(master: Actuator, slave: Actuator, gains: FourChannelGains) -> DomainMatrix:
+def four_channel_controller(master: Actuator, slave: Actuator, gains: FourChannelGains) -> RationalMatrix:
     """``C`` (2x2, inputs ``[th_m, th_s]``) with ``[tau_m, tau_s] = -C [th_m, th_s]``."""
     M_tau, M_th = four_channel_parts(master, slave, gains)
     K = R.inverse(R.eye(2) - M_tau, "I - M_tau (4ch observer loop)") * M_th
@@ -105,7 +104,7 @@ SIDE_INPUTS = ("th_local", "th_remote", "rhat_remote")
 SIDE_OUTPUTS = ("tau_local", "rhat_local")
 
 
-def four_channel_side(side: str, master: Actuator, slave: Actuator, gains: FourChannelGains) -> DomainMatrix:
+def four_channel_side(side: str, master: Actuator, slave: Actuator, gains: FourChannelGains) -> RationalMatrix:
     """The local controller of ONE side of the distributed 4ch teleoperator of (5)-(6).
 
     ``K`` (2x3 over Q(s)) with ``[tau_l, rhat_l] = K [th_l, th_r, rhat_r]`` (not negated:

@@ -17,10 +17,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from sympy.polys.matrices import DomainMatrix
-
 from .._errors import check_quantity
 from . import _rational as R
+from ._qs import RationalMatrix
 
 __all__ = [
     "Actuator",
@@ -81,24 +80,24 @@ def acceleration_tf(act: Actuator):
     return R.S / (J * R.S + B)
 
 
-def plant_mimo(master: Actuator, slave: Actuator) -> DomainMatrix:
+def plant_mimo(master: Actuator, slave: Actuator) -> RationalMatrix:
     """(21): ``diag(P_m, P_s)``, inputs ``[tau_m, tau_s]``, outputs ``[th_m, th_s]``."""
     return R.diag([position_tf(master), position_tf(slave)])
 
 
-def plant_miso(master: Actuator, slave: Actuator) -> DomainMatrix:
+def plant_miso(master: Actuator, slave: Actuator) -> RationalMatrix:
     """(35): ``[P_m, -P_s]``, output ``th_m - th_s``."""
     return R.matrix([[position_tf(master), -position_tf(slave)]])
 
 
-def divided_plant_mimo(master: Actuator, slave: Actuator) -> tuple[DomainMatrix, DomainMatrix]:
+def divided_plant_mimo(master: Actuator, slave: Actuator) -> tuple[RationalMatrix, RationalMatrix]:
     """(55), (56): ``P1 = diag(s/(J s + B))`` and ``P2 = I/s^2``."""
     P1 = R.diag([acceleration_tf(master), acceleration_tf(slave)])
     P2 = R.diag([1 / R.S**2, 1 / R.S**2])
     return P1, P2
 
 
-def divided_plant_miso(master: Actuator, slave: Actuator) -> tuple[DomainMatrix, DomainMatrix]:
+def divided_plant_miso(master: Actuator, slave: Actuator) -> tuple[RationalMatrix, RationalMatrix]:
     """(64), (65): ``P1 = [s/(J_m s + B_m), -s/(J_s s + B_s)]`` and ``P2 = 1/s^2``."""
     P1 = R.matrix([[acceleration_tf(master), -acceleration_tf(slave)]])
     P2 = R.matrix([[1 / R.S**2]])

@@ -19,8 +19,8 @@ from typing import TYPE_CHECKING
 
 from .._errors import ParameterError, check_int_range, check_quantity
 
-if TYPE_CHECKING:  # annotations only; the functions import what they use (sympy, numpy) when run
-    from sympy.polys.matrices import DomainMatrix
+if TYPE_CHECKING:  # annotations only; the functions import what they use (flint, numpy) when run
+    from ._qs import RationalMatrix
 
     from .plants import Actuator
     from .result import ControllerDesign
@@ -229,8 +229,6 @@ def formulation_plants(device, formulation: str) -> tuple:
 def _synthesize(formulation: str, p: DesignParameters, device, inputs):
     """The exact controller of a preset: in the virtual coordinates of the scaling (below)
     when ``p`` is scaled, then brought back to the physical signals."""
-    from sympy.polys.matrices import DomainMatrix
-
     from . import _rational as R
     from .fourchannel import FourChannelGains, four_channel_controller
     from .plants import Actuator
@@ -263,7 +261,7 @@ def _synthesize(formulation: str, p: DesignParameters, device, inputs):
     C1, C2 = divided_q_controllers(*plants, Q1, Q2)
     k1 = C1.shape[1]
     C1, C2 = _physical(C1, inputs[:k1], alpha, beta), _physical(C2, inputs[k1:], alpha, beta)
-    return DomainMatrix.hstack(C1, C2), {"C1": C1, "C2": C2}, {"Q1": Q1, "Q2": Q2}
+    return R.hstack(C1, C2), {"C1": C1, "C2": C2}, {"Q1": Q1, "Q2": Q2}
 
 
 # Scaled bilateral control (docs/design-for-devices.md, "Scaling").  The targets
@@ -277,7 +275,7 @@ def _synthesize(formulation: str, p: DesignParameters, device, inputs):
 # difference itself, th_m - alpha th_s, named so (:func:`scaled_input_names`).
 
 
-def _check_matched_virtual_sides(P: DomainMatrix, p: DesignParameters) -> None:
+def _check_matched_virtual_sides(P: RationalMatrix, p: DesignParameters) -> None:
     """The MIMO choice Q11 = Q22 = 0 ((31), (59)) reflects forces but does not feed the
     position difference back: th_m - th_s' from d_m is -P_m + Q' P_s', which vanishes at DC
     only when the virtual sides are alike, P_s' = (alpha/beta) P_s = P_m.  A scaled MIMO
@@ -296,7 +294,7 @@ def _check_matched_virtual_sides(P: DomainMatrix, p: DesignParameters) -> None:
         )
 
 
-def _virtual_plant(P: DomainMatrix, ratio) -> DomainMatrix:
+def _virtual_plant(P: RationalMatrix, ratio) -> RationalMatrix:
     """``P`` (or ``P1``) with the slave's column (the second) times ``alpha/beta``."""
     from . import _rational as R
 
@@ -306,7 +304,7 @@ def _virtual_plant(P: DomainMatrix, ratio) -> DomainMatrix:
     return R.matrix(rows)
 
 
-def _physical(C: DomainMatrix, inputs, alpha, beta) -> DomainMatrix:
+def _physical(C: RationalMatrix, inputs, alpha, beta) -> RationalMatrix:
     """The controller of the virtual coordinates in the physical signals."""
     from . import _rational as R
 
@@ -573,7 +571,7 @@ def custom_design(
     Parameters
     ----------
     formulation : {"miso", "mimo", "miso-divided", "mimo-divided"}
-    Q : DomainMatrix over Q(s) (2 x 2), or anything :func:`user_q_matrix` takes
+    Q : RationalMatrix over Q(s) (2 x 2), or anything :func:`user_q_matrix` takes
         (expressions or strings in s, ``(num, den)`` coefficient pairs).  For the divided
         plant this is Q1.
     Q2 : the same, for the divided plant only.
@@ -591,9 +589,9 @@ def custom_design(
     2
     """
     import numpy as np
-    from sympy.polys.matrices import DomainMatrix
 
     from . import _rational as R
+    from ._qs import RationalMatrix
     from .qfilters import user_q_matrix
     from .synthesis import divided_q_controllers, q_controller
 
@@ -601,7 +599,7 @@ def custom_design(
         raise ParameterError("formulation", formulation, "one of miso, mimo, miso-divided, mimo-divided")
     p = _replace(params, overrides)
     p, device = _nominal_device(formulation, p, device, overrides)
-    as_q = lambda M, name: M if isinstance(M, DomainMatrix) else user_q_matrix(M, name)  # noqa: E731
+    as_q = lambda M, name: M if isinstance(M, RationalMatrix) else user_q_matrix(M, name)  # noqa: E731
     Q = as_q(Q, "Q1" if formulation.endswith("divided") else "Q")
     inputs = scaled_input_names(FORMULATION_INPUTS[formulation], p.position_scale)
     alpha, beta = R.exact(p.position_scale, "position_scale"), R.exact(p.force_scale, "force_scale")
@@ -614,7 +612,7 @@ def custom_design(
         C1, C2 = divided_q_controllers(P, plants[1], Q, Q2)
         k1 = C1.shape[1]
         C1, C2 = _physical(C1, inputs[:k1], alpha, beta), _physical(C2, inputs[k1:], alpha, beta)
-        C, parts, design_q = DomainMatrix.hstack(C1, C2), {"C1": C1, "C2": C2}, {"Q1": Q, "Q2": Q2}
+        C, parts, design_q = R.hstack(C1, C2), {"C1": C1, "C2": C2}, {"Q1": Q, "Q2": Q2}
     else:
         C = _physical(q_controller(P, Q), inputs, alpha, beta)
         C, parts, design_q = C, {"C": C}, {"Q": Q}

@@ -23,36 +23,40 @@ from typing import TYPE_CHECKING
 
 from .._errors import ParameterError, check_int_range, check_positive
 
-if TYPE_CHECKING:  # annotations only; the functions import sympy and numpy when run
-    import sympy as sp
-    from sympy.polys.matrices import DomainMatrix
+if TYPE_CHECKING:  # annotations only; the functions import flint and numpy when run
+    from flint import fmpq
+
+    from ._qs import RationalMatrix
 
 __all__ = ["FAMILIES", "denominator_coeffs", "lowpass", "offdiagonal_q", "user_q_matrix"]
 
 FAMILIES = ("butterworth", "binomial")
 
 
-def _normalized_butterworth(n: int) -> list[sp.Rational]:
+def _normalized_butterworth(n: int) -> list[fmpq]:
     """Coefficients a_0..a_n (ascending; the polynomial is palindromic) of the
     unit-cutoff Butterworth polynomial of order n.  Orders 1 and 3 are exact."""
-    import sympy as sp
+    from fractions import Fraction
+
+    from flint import fmpq
 
     if n == 1:
-        return [sp.Integer(1), sp.Integer(1)]
+        return [fmpq(1), fmpq(1)]
     if n == 3:
-        return [sp.Integer(1), sp.Integer(2), sp.Integer(2), sp.Integer(1)]
+        return [fmpq(1), fmpq(2), fmpq(2), fmpq(1)]
     # closed form a_k = prod_{j=1}^{k} cos((j-1) g) / sin(j g), g = pi / (2n)
     g = math.pi / (2 * n)
     coeffs = [1.0]
     for k in range(1, n + 1):
         coeffs.append(coeffs[-1] * math.cos((k - 1) * g) / math.sin(k * g))
     # the polynomial is palindromic: use the first half for both ends, so rounding keeps it so
-    return [sp.Rational(f"{coeffs[min(k, n - k)]:.17g}") for k in range(n + 1)]
+    dec = [Fraction(f"{coeffs[min(k, n - k)]:.17g}") for k in range(n + 1)]  # the exact decimal
+    return [fmpq(f.numerator, f.denominator) for f in dec]
 
 
 def denominator_coeffs(
     cutoff: float, order: int = 3, family: str = "butterworth", name: str = "wc"
-) -> list[sp.Rational]:
+) -> list[fmpq]:
     """Exact (rational) denominator coefficients of Q', descending powers of s, monic.
 
     Examples
@@ -60,7 +64,7 @@ def denominator_coeffs(
     >>> denominator_coeffs(700)
     [1, 1400, 980000, 343000000]
     """
-    import sympy as sp
+    from flint import fmpq
 
     from . import _rational as R
 
@@ -69,7 +73,7 @@ def denominator_coeffs(
     if family == "butterworth":
         base = _normalized_butterworth(n)
     elif family == "binomial":
-        base = [sp.binomial(n, k) for k in range(n + 1)]  # (s+1)^n
+        base = [fmpq(math.comb(n, k)) for k in range(n + 1)]  # (s+1)^n
     else:
         raise ParameterError("q_family", family, f"one of {', '.join(FAMILIES)}")
     # ascending normalized a_k -> s-domain coefficient of s^k is a_k wc^(n-k)
@@ -112,7 +116,7 @@ def lowpass(
     return num / d
 
 
-def offdiagonal_q(q12, q21) -> DomainMatrix:
+def offdiagonal_q(q12, q21) -> RationalMatrix:
     """(31)-(33), (59)-(61): ``[[0, -Q'12], [-Q'21, 0]]``."""
     from . import _rational as R
 
@@ -144,7 +148,7 @@ def _from_control(sys, name: str):
     return [[element(i, j) for j in range(sys.ninputs)] for i in range(sys.noutputs)]
 
 
-def user_q_matrix(entries, name: str = "Q") -> DomainMatrix:
+def user_q_matrix(entries, name: str = "Q") -> RationalMatrix:
     """A Q matrix from user entries.
 
     Each entry is a string in ``s`` (``"-(1400*s+343e6)/(s**3+...)"``, read by the safe

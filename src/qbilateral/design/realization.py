@@ -31,10 +31,11 @@ from typing import TYPE_CHECKING
 
 from .._errors import ParameterError
 
-if TYPE_CHECKING:  # annotations only; the functions import numpy, scipy.linalg, sympy when run
+if TYPE_CHECKING:  # annotations only; the functions import numpy, scipy.linalg, flint when run
     import numpy as np
-    import sympy as sp
-    from sympy.polys.matrices import DomainMatrix
+    from flint import fmpq, fmpq_mat
+
+    from ._qs import RationalMatrix
 
 __all__ = [
     "StateSpaceData",
@@ -51,21 +52,21 @@ DISCRETIZATION_METHODS = ("tustin", "zoh")
 @dataclass(frozen=True)
 class ExactRealization:
     """A minimal realization in the normalized variable ``sigma = s / w_ref`` with exact
-    rational matrices (sympy DomainMatrix over QQ).  ``to_float()`` gives it in s."""
+    rational matrices (FLINT ``fmpq_mat``).  ``to_float()`` gives it in s."""
 
-    A: DomainMatrix
-    B: DomainMatrix
-    C: DomainMatrix
-    D: DomainMatrix
-    w_ref: sp.Rational
+    A: fmpq_mat
+    B: fmpq_mat
+    C: fmpq_mat
+    D: fmpq_mat
+    w_ref: fmpq
 
     @property
     def order(self) -> int:
-        return self.A.shape[0]
+        return self.A.nrows()
 
     def is_controllable(self) -> bool:
         """Exact rank test of ``[B, AB, ..., A^(n-1) B]``."""
-        from sympy.polys.matrices import DomainMatrix
+        from ._qs import qq_hstack
 
         n = self.order
         if n == 0:
@@ -74,7 +75,7 @@ class ExactRealization:
         for _ in range(n):
             blocks.append(M)
             M = self.A * M
-        return DomainMatrix.hstack(*blocks).rank() == n
+        return qq_hstack(*blocks).rank() == n
 
     def is_observable(self) -> bool:
         """Exact rank test of ``[C; CA; ...; C A^(n-1)]``."""
@@ -90,39 +91,40 @@ class ExactRealization:
         return A * w, B * r, C * r, D
 
 
-def _to_float(M: DomainMatrix) -> np.ndarray:
+def _to_float(M: fmpq_mat) -> np.ndarray:
     import numpy as np
 
-    rows, cols = M.shape
+    rows, cols = M.nrows(), M.ncols()
     out = np.zeros((rows, cols))
-    for i, row in enumerate(M.to_list()):
-        for j, e in enumerate(row):
-            out[i, j] = float(Fraction(int(e.numerator), int(e.denominator)))
+    if rows and cols:
+        for i, row in enumerate(M.table()):
+            for j, e in enumerate(row):
+                out[i, j] = float(Fraction(int(e.p), int(e.q)))  # correctly rounded, as before
     return out
 
 
-def _observability(A: DomainMatrix, C: DomainMatrix) -> DomainMatrix:
-    from sympy.polys.matrices import DomainMatrix
+def _observability(A: fmpq_mat, C: fmpq_mat) -> fmpq_mat:
+    from ._qs import qq_vstack
 
-    n = A.shape[0]
+    n = A.nrows()
     blocks, M = [], C
     for _ in range(n):
         blocks.append(M)
         M = M * A
-    return DomainMatrix.vstack(*blocks)
+    return qq_vstack(*blocks)
 
 
 def _poly_coeffs_qq(p) -> list:
-    """Ascending QQ coefficients of a PolyElement."""
-    return list(reversed(p.to_dense()))
+    """Ascending coefficients (fmpq) of an fmpq_poly."""
+    return list(p.coeffs())
 
 
-def exact_minimal_realization(G: DomainMatrix, w_ref) -> ExactRealization:
+def exact_minimal_realization(G: RationalMatrix, w_ref) -> ExactRealization:
     """Minimal realization of a proper rational matrix over Q(s), computed exactly.
 
     Parameters
     ----------
-    G : DomainMatrix over Q(s), p x q
+    G : RationalMatrix over Q(s), p x q
     w_ref : number
         Frequency normalization in rad/s (use the design's cutoff).
 
@@ -131,15 +133,16 @@ def exact_minimal_realization(G: DomainMatrix, w_ref) -> ExactRealization:
     ParameterError
         When an element is improper.
     """
-    from sympy import QQ
-    from sympy.polys.matrices import DomainMatrix
+    from flint import fmpq
 
     from . import _rational as R
+    from ._qs import qq_matrix, qq_rref, qq_zeros
 
     w = R.exact(w_ref, "w_ref")
     p, q = G.shape
     E = [[R.scale_frequency(e, w) for e in row] for row in G.to_list()]
-    Dq = [[QQ(0)] * q for _ in range(p)]
+    zero, one = fmpq(0), fmpq(1)
+    Dq = [[zero] * q for _ in range(p)]
     strict = [[None] * q for _ in range(p)]
     for i in range(p):
         for j in range(q):
@@ -148,64 +151,62 @@ def exact_minimal_realization(G: DomainMatrix, w_ref) -> ExactRealization:
             if rd is not None and rd < 0:
                 raise ParameterError(f"controller element [{i}][{j}]", "improper", "proper (relative degree >= 0)")
             if rd == 0:
-                d = e.numer.LC / e.denom.LC
+                d = e.numer.leading_coefficient() / e.denom.leading_coefficient()
                 Dq[i][j] = d
                 e = e - R.FIELD(d)
             strict[i][j] = e
-    blocks_A, cols_B, rows_C = [], [], [[] for _ in range(p)]
+    blocks_A, rows_C = [], [[] for _ in range(p)]
     sizes = []
     for j in range(q):
         den = R.RING(1)
         for i in range(p):
-            if strict[i][j].numer != R.RING(0):
-                den = den.lcm(strict[i][j].denom)
-        den = den.monic()
-        n = den.degree()
+            if not strict[i][j].numer.is_zero():
+                den = R.lcm(den, strict[i][j].denom)
+        n = den.degree()  # monic
         sizes.append(n)
         a = _poly_coeffs_qq(den)  # a_0 .. a_n (a_n = 1)
-        Aj = [[QQ(0)] * n for _ in range(n)]
+        Aj = [[zero] * n for _ in range(n)]
         for r in range(n - 1):
-            Aj[r][r + 1] = QQ(1)
+            Aj[r][r + 1] = one
         if n:
             Aj[n - 1] = [-a[k] for k in range(n)]
         blocks_A.append(Aj)
         for i in range(p):
             e = strict[i][j]
-            if e.numer == R.RING(0) or n == 0:
-                rows_C[i].append([QQ(0)] * n)
+            if e.numer.is_zero() or n == 0:
+                rows_C[i].append([zero] * n)
                 continue
             numpoly, rem = divmod(den, e.denom)
-            assert rem == R.RING(0)
+            assert rem.is_zero()
             c = _poly_coeffs_qq(e.numer * numpoly)
-            c = c + [QQ(0)] * (n - len(c))
+            c = c + [zero] * (n - len(c))
             rows_C[i].append(c[:n])
     N = sum(sizes)
-    A = [[QQ(0)] * N for _ in range(N)]
-    B = [[QQ(0)] * q for _ in range(N)]
-    C = [[QQ(0)] * N for _ in range(p)]
+    A = [[zero] * N for _ in range(N)]
+    B = [[zero] * q for _ in range(N)]
+    C = [[zero] * N for _ in range(p)]
     off = 0
     for j, n in enumerate(sizes):
         for r in range(n):
             for c in range(n):
                 A[off + r][off + c] = blocks_A[j][r][c]
         if n:
-            B[off + n - 1][j] = QQ(1)
+            B[off + n - 1][j] = one
         for i in range(p):
             for c in range(n):
                 C[i][off + c] = rows_C[i][j][c]
         off += n
-    Dm = DomainMatrix(Dq, (p, q), QQ)
+    Dm = qq_matrix(Dq, p, q)
     if N == 0:
-        z = DomainMatrix.zeros((0, 0), QQ)
-        return ExactRealization(z, DomainMatrix.zeros((0, q), QQ), DomainMatrix.zeros((p, 0), QQ), Dm, w)
-    Am, Bm, Cm = DomainMatrix(A, (N, N), QQ), DomainMatrix(B, (N, q), QQ), DomainMatrix(C, (p, N), QQ)
-    rref, pivots = _observability(Am, Cm).rref()
+        return ExactRealization(qq_zeros(0, 0), qq_zeros(0, q), qq_zeros(p, 0), Dm, w)
+    Am, Bm, Cm = qq_matrix(A, N, N), qq_matrix(B, N, q), qq_matrix(C, p, N)
+    rref, pivots = qq_rref(_observability(Am, Cm))
     r = len(pivots)
-    Rm = DomainMatrix(rref.to_list()[:r], (r, N), QQ)
-    Esel = [[QQ(0)] * r for _ in range(N)]
+    Rm = qq_matrix(rref.table()[:r], r, N)
+    Esel = [[zero] * r for _ in range(N)]
     for k, pc in enumerate(pivots):
-        Esel[pc][k] = QQ(1)
-    Em = DomainMatrix(Esel, (N, r), QQ)
+        Esel[pc][k] = one
+    Em = qq_matrix(Esel, N, r)
     return ExactRealization(Rm * Am * Em, Rm * Bm, Cm * Em, Dm, w)
 
 

@@ -4,13 +4,17 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+from typing import TYPE_CHECKING
+
 import numpy as np
-import sympy as sp
-from sympy.polys.matrices import DomainMatrix
 
 from . import _rational as R
+from ._qs import RationalMatrix
 from .plants import Actuator
 from .realization import ExactRealization, StateSpaceData
+
+if TYPE_CHECKING:  # sympy is imported by sympy_matrix() and latex() only (0.3 s)
+    import sympy as sp
 
 __all__ = ["ControllerDesign", "OUTPUTS"]
 
@@ -30,11 +34,11 @@ class ControllerDesign:
         Every parameter the design used, SI units (rad/s, kg m^2, N m s/rad, s).
     inputs : tuple of str
         Names of the measured signals y, in the order of C's columns.
-    C : DomainMatrix over Q(s), 2 x len(inputs)
+    C : RationalMatrix over Q(s), 2 x len(inputs)
         The controller, exact, every element in lowest terms.
-    parts : dict of str -> DomainMatrix
+    parts : dict of str -> RationalMatrix
         Named sub-blocks: ``{"C": C}``, or ``{"C1": ..., "C2": ...}`` for the divided plant.
-    design_q : dict of str -> DomainMatrix
+    design_q : dict of str -> RationalMatrix
         The design complementary sensitivities: ``{"Q": Q}`` or ``{"Q1": ..., "Q2": ...}``.
     master, slave : Actuator or None
         The nominal rigid sides the design used (None for a side that is not rigid).
@@ -51,7 +55,7 @@ class ControllerDesign:
     preset: str
     parameters: dict
     inputs: tuple
-    C: DomainMatrix
+    C: RationalMatrix
     parts: dict
     design_q: dict
     master: Actuator
@@ -107,11 +111,15 @@ class ControllerDesign:
 
     def sympy_matrix(self, part: str | None = None) -> sp.Matrix:
         """Factored sympy form of C (or of a named part)."""
+        import sympy as sp
+
         M = self.C if part is None else self.parts[part]
         return sp.Matrix([[R.to_expr(e) for e in row] for row in M.to_list()])
 
     def latex(self) -> str:
         """LaTeX of every element of every part, e.g. ``C^{(1)}_{12}(s) = ...``."""
+        import sympy as sp
+
         lines = []
         for name, M in self.parts.items():
             sup = name[1:] if len(name) > 1 else ""

@@ -16,32 +16,31 @@ All arithmetic is in Q(s): common factors cancel exactly (docs/paper-values.md: 
 
 from __future__ import annotations
 
-from sympy.polys.matrices import DomainMatrix
-
 from .._errors import ParameterError
 from . import _rational as R
+from ._qs import RationalMatrix
 
 __all__ = ["q_controller", "divided_q_controllers"]
 
 
-def _check_square(Q: DomainMatrix, n: int, what: str):
+def _check_square(Q: RationalMatrix, n: int, what: str):
     if Q.shape != (n, n):
         raise ParameterError(f"{what} shape", f"{Q.shape[0]}x{Q.shape[1]}", f"{n}x{n} (inputs x inputs)")
 
 
-def q_controller(P: DomainMatrix, Q: DomainMatrix) -> DomainMatrix:
+def q_controller(P: RationalMatrix, Q: RationalMatrix) -> RationalMatrix:
     """``C = (I - Q)^-1 Q P^+`` ((12), (13)) for an m x n plant, n >= m.
 
     Parameters
     ----------
-    P : DomainMatrix over Q(s), m x n
+    P : RationalMatrix over Q(s), m x n
         Nominal plant from the n inputs (torques) to the m outputs.
-    Q : DomainMatrix over Q(s), n x n
+    Q : RationalMatrix over Q(s), n x n
         Design complementary sensitivity (map from input disturbance to input).
 
     Returns
     -------
-    DomainMatrix, n x m
+    RationalMatrix, n x m
         The controller, used as ``u = -C y``.
 
     Examples
@@ -59,8 +58,8 @@ def q_controller(P: DomainMatrix, Q: DomainMatrix) -> DomainMatrix:
 
 
 def divided_q_controllers(
-    P1: DomainMatrix, P2: DomainMatrix, Q1: DomainMatrix, Q2: DomainMatrix
-) -> tuple[DomainMatrix, DomainMatrix]:
+    P1: RationalMatrix, P2: RationalMatrix, Q1: RationalMatrix, Q2: RationalMatrix
+) -> tuple[RationalMatrix, RationalMatrix]:
     """``(C1, C2)`` of (47), (48).
 
     Parameters

@@ -26,7 +26,7 @@ Traceback (most recent call last):
 ...
 qbilateral._errors.ParameterError: plant.slave.accelerometer_at must be 'motor' (= encoder_at) for the divided plant: P1 is the torque to the acceleration at the encoder's point and P2 = 1/s^2 integrates it into the encoder's angle, got 'load'
 
-The names are imported from their modules on first use (the exact models need sympy):
+The names are imported from their modules on first use (the exact models need python-flint and numpy):
 ``import qbilateral.device`` itself costs nothing.
 """
 

@@ -23,11 +23,10 @@ from functools import cached_property
 from typing import ClassVar
 
 import numpy as np
-import sympy as sp
-from sympy.polys.matrices import DomainMatrix
 
 from .._errors import ParameterError, check_quantity
 from ..design import _rational as R
+from ..design._qs import RationalMatrix
 from ..design.plants import Actuator
 from ..sim.config import RotorConfig
 
@@ -80,7 +79,7 @@ def _check_placement(name, value):
 
 
 def _resolvent(A, B, C, D):
-    """Exact ``C (sI - A)^-1 B + D`` over Q(s) as a DomainMatrix (outputs x inputs).
+    """Exact ``C (sI - A)^-1 B + D`` over Q(s) as a RationalMatrix (outputs x inputs).
 
     Leverrier-Souriau-Faddeev: ``adj(sI - A) = sum_k s^(n-1-k) N_k`` with ``N_0 = I``,
     ``c_k = -tr(A N_(k-1)) / k``, ``N_k = A N_(k-1) + c_k I``, and
@@ -99,13 +98,13 @@ def _resolvent(A, B, C, D):
         AN = mul(A, N)
         c.append(-sum(AN[i][i] for i in range(n)) / k)
         N = [[AN[i][j] + c[k] * eye[i][j] for j in range(n)] for i in range(n)]
-    den = sum((R.FIELD(sp.Rational(ck.numerator, ck.denominator)) * R.S ** (n - k) for k, ck in enumerate(c)), R.FIELD(0))
+    den = sum((R.FIELD(ck) * R.S ** (n - k) for k, ck in enumerate(c)), R.FIELD(0))
     rows = []
     for i in range(p):
         row = []
         for j in range(m):
-            num = sum((R.FIELD(sp.Rational(t[i][j].numerator, t[i][j].denominator)) * R.S ** (n - 1 - k) for k, t in enumerate(terms)), R.FIELD(0))
-            row.append(num / den + R.FIELD(sp.Rational(D[i][j].numerator, D[i][j].denominator)))
+            num = sum((R.FIELD(t[i][j]) * R.S ** (n - 1 - k) for k, t in enumerate(terms)), R.FIELD(0))
+            row.append(num / den + R.FIELD(D[i][j]))
         rows.append(row)
     return R.matrix(rows)
 
@@ -139,10 +138,10 @@ class DeviceSide:
         return tuple(np.array([[float(x) for x in row] for row in M], dtype=float) for M in self._exact_matrices())
 
     @cached_property
-    def _tf(self) -> DomainMatrix:
+    def _tf(self) -> RationalMatrix:
         return _resolvent(*self._exact_matrices())
 
-    def transfer_matrix(self) -> DomainMatrix:
+    def transfer_matrix(self) -> RationalMatrix:
         """Exact 4 x 2 transfer matrix over Q(s), rows :data:`OUTPUTS`, columns :data:`INPUTS`."""
         return self._tf
 
@@ -178,7 +177,7 @@ class DeviceSide:
             if f.name == "key":
                 continue
             v = getattr(self, f.name)
-            if isinstance(v, tuple):  # an lti matrix of sympy Rationals
+            if isinstance(v, tuple):  # an lti matrix of exact rationals (flint fmpq)
                 v = [[str(q) for q in row] for row in v]
             out[f.name] = v
         return out
@@ -403,7 +402,8 @@ def _matrix(name, value, rows, cols):
                 q = R._coefficient(x, ename)  # the Q-file parser's numbers: no booleans, bounded strings
             except ParameterError:
                 raise ParameterError(ename, x, ENTRY_VALID) from None
-            if q != 0 and not 1 / ENTRY_MAX <= abs(q) <= ENTRY_MAX:
+            qa = abs(Fraction(int(q.p), int(q.q)))  # fmpq does not compare with floats; Fraction does, exactly
+            if qa != 0 and not 1 / ENTRY_MAX <= qa <= ENTRY_MAX:
                 raise ParameterError(ename, x, ENTRY_VALID)
             out_row.append(q)
         out.append(tuple(out_row))
@@ -546,11 +546,11 @@ class Device:
     def sides(self) -> tuple:
         return self.master, self.slave
 
-    def plant_mimo(self) -> DomainMatrix:
+    def plant_mimo(self) -> RationalMatrix:
         """(21): ``diag(P_m, P_s)``, inputs ``[tau_m, tau_s]``, outputs ``[th_m, th_s]``."""
         return R.diag([self.master.position_tf(), self.slave.position_tf()])
 
-    def plant_miso(self) -> DomainMatrix:
+    def plant_miso(self) -> RationalMatrix:
         """(35): ``[P_m, -P_s]``, output ``th_m - th_s``."""
         return R.matrix([[self.master.position_tf(), -self.slave.position_tf()]])
 
