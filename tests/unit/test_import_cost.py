@@ -20,7 +20,7 @@ SRC = Path(__file__).resolve().parents[2] / "src" / "qbilateral"
 
 #: libraries that a light start must not import (top-level package names); scipy covers
 #: scipy.linalg and scipy.signal, dask covers distributed's dependency
-HEAVY = ("numpy", "scipy", "sympy", "mpmath", "control", "matplotlib", "pyarrow", "dask", "distributed", "tqdm")
+HEAVY = ("numpy", "scipy", "sympy", "mpmath", "flint", "control", "matplotlib", "pyarrow", "dask", "distributed", "tqdm")
 
 #: the packages whose public names are resolved on first use
 LAZY_PACKAGES = ("qbilateral", "qbilateral.design", "qbilateral.analysis", "qbilateral.sim", "qbilateral.device", "qbilateral.sweep")

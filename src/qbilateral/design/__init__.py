@@ -10,8 +10,8 @@ Public API (re-exported from the private modules):
   :func:`four_channel_controller` ((5)-(6))
 - realization: :func:`exact_minimal_realization`, :func:`balance`, :func:`discretize`
 
-Every name is imported from its module on first use (the exact synthesis needs sympy, the
-realization scipy.linalg): ``import qbilateral.design`` itself costs nothing.
+Every name is imported from its module on first use (the exact synthesis needs python-flint,
+the realization scipy.linalg): ``import qbilateral.design`` itself costs nothing.
 """
 
 from typing import TYPE_CHECKING
