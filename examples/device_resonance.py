@@ -38,11 +38,10 @@ ROWS = (("thc_m - thc_s", "rad/(N m)"), ("u1 + d2", "N m/(N m)"), ("u2 + d1", "N
 
 
 def miso_closed_form(Q):
-    """``(Q'/2) [[1, -1], [-1, 1]]`` of a MISO design Q = ``[[0, -Q'], [-Q', 0]]``, exact."""
-    from sympy.polys.matrices import DomainMatrix
-
+    """``(Q'/2) [[1, -1], [-1, 1]]`` of a MISO design Q = ``[[0, -Q'], [-Q', 0]]``, exact
+    (a matrix of the same exact type as Q: rational functions of s)."""
     h = -Q.to_list()[0][1] / 2
-    return DomainMatrix([[h, -h], [-h, h]], (2, 2), Q.domain)
+    return type(Q)([[h, -h], [-h, h]])
 
 
 def least_damped(poles):
