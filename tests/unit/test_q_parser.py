@@ -266,13 +266,15 @@ def _has_zero_division(t) -> bool:
 
 
 def test_a_q_within_the_static_limits_is_stopped_by_the_work_budget(tmp_path):
-    """Random 10-digit coefficients in a 4th-order 2x2 Q pass every static limit but take
-    half a minute of exact algebra: the CLI's work budget stops them with exit 2."""
+    """Random 20-digit coefficients in an 8th-order 2x2 Q pass every static limit but take
+    about 7 s of exact algebra on python-flint (10-digit ones in a 4th-order Q, which took
+    half a minute on sympy's domains, now finish within a second): the CLI's work budget
+    stops them with exit 2."""
     import random
 
     rnd = random.Random(1)
-    poly = lambda n: [rnd.randint(10**9, 10**10) for _ in range(n + 1)]  # noqa: E731
-    entry = lambda: {"num": poly(2), "den": poly(4)}  # noqa: E731
+    poly = lambda n: [rnd.randint(10**19, 10**20) for _ in range(n + 1)]  # noqa: E731
+    entry = lambda: {"num": poly(4), "den": poly(8)}  # noqa: E731
     q = tmp_path / "q.json"
     q.write_text(json.dumps({"Q": [[entry(), entry()], [entry(), entry()]]}))
     env = dict(os.environ, QBILATERAL_WORK_BUDGET_S="1")
