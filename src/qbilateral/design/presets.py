@@ -43,11 +43,15 @@ PRESETS = {
 PAPER_METHODS = {m: name for name, (_, _, methods) in PRESETS.items() for m in methods}
 
 #: Largest Q' order n per formulation.  The exact synthesis and minimal realization cost
-#: grows steeply with n and with the digits of the parameters; measured on the development
-#: VM with 17-significant-digit parameters (the worst a float can type), k = 1:
-#: miso n = 8: 0.8 s, mimo n = 8: 2.2 s, miso-divided n = 4: 21 s (n = 5: 62 s, n = 8:
-#: 343 s), mimo-divided n = 3: 4.5 s (n = 4: 37 s, n = 8 at the paper's values: 195 s).
-#: These limits keep every preset design under about half a minute.
+#: grows steeply with n and with the digits of the parameters.  With sympy's domains (before
+#: python-flint), on the development VM with 17-significant-digit parameters (the worst a
+#: float can type), k = 1: miso n = 8: 0.8 s, mimo n = 8: 2.2 s, miso-divided n = 4: 21 s
+#: (n = 5: 62 s, n = 8: 343 s), mimo-divided n = 3: 4.5 s (n = 4: 37 s, n = 8 at the paper's
+#: values: 195 s); these limits kept every preset design under about half a minute.  On
+#: python-flint (same VM, loaded, without the sampled-loop check): miso n = 8: 0.5 s, mimo
+#: n = 8: 0.06 s, miso-divided n = 4: 0.5 s (n = 5: 0.9 s, n = 8: 2.1 s), mimo-divided
+#: n = 3: 0.2 s (n = 4: 0.6 s, n = 8 at the paper's values: 1.5 s): the limits could be 8
+#: for every formulation now; they are kept as documented until that is decided.
 Q_ORDER_MAX = {"miso": 8, "mimo": 8, "miso-divided": 4, "mimo-divided": 3}
 Q_ORDER_MIN = 2
 

@@ -83,28 +83,29 @@ def _resolvent(A, B, C, D):
 
     Leverrier-Souriau-Faddeev: ``adj(sI - A) = sum_k s^(n-1-k) N_k`` with ``N_0 = I``,
     ``c_k = -tr(A N_(k-1)) / k``, ``N_k = A N_(k-1) + c_k I``, and
-    ``det(sI - A) = sum_k c_k s^(n-k)``: n rational matrix products instead of an inverse
-    over Q(s), so a 12-state side costs milliseconds.
+    ``det(sI - A) = sum_k c_k s^(n-k)``: n rational matrix products (FLINT's ``fmpq_mat``)
+    instead of an inverse over Q(s), so a 12-state side costs a millisecond.
     """
-    n, m, p = len(A), len(B[0]), len(C)
+    from flint import fmpq, fmpq_poly
 
-    def mul(X, Y):
-        return [[sum((X[i][k] * Y[k][j] for k in range(len(Y))), Fraction(0)) for j in range(len(Y[0]))] for i in range(len(X))]
+    from ..design._qs import RationalFunction, qq_eye, qq_matrix
 
-    eye = [[Fraction(int(i == j)) for j in range(n)] for i in range(n)]
-    N, c, terms = eye, [Fraction(1)], []
+    n, p, m = len(A), len(D), len(D[0])
+    Am, Bm, Cm = qq_matrix(A, n, n), qq_matrix(B, n, m), qq_matrix(C, p, n)
+    eye = qq_eye(n)
+    N, c, terms = eye, [fmpq(1)], []
     for k in range(1, n + 1):
-        terms.append(mul(mul(C, N), B))
-        AN = mul(A, N)
-        c.append(-sum(AN[i][i] for i in range(n)) / k)
-        N = [[AN[i][j] + c[k] * eye[i][j] for j in range(n)] for i in range(n)]
-    den = sum((R.FIELD(ck) * R.S ** (n - k) for k, ck in enumerate(c)), R.FIELD(0))
+        terms.append(Cm * N * Bm)
+        AN = Am * N
+        c.append(-sum((AN[i, i] for i in range(n)), fmpq(0)) / k)
+        N = AN + eye * c[k]
+    den = fmpq_poly(list(reversed(c)))  # c_k is the coefficient of s^(n-k)
     rows = []
     for i in range(p):
         row = []
         for j in range(m):
-            num = sum((R.FIELD(t[i][j]) * R.S ** (n - 1 - k) for k, t in enumerate(terms)), R.FIELD(0))
-            row.append(num / den + R.FIELD(D[i][j]))
+            num = fmpq_poly([terms[n - 1 - e][i, j] for e in range(n)])  # N_k multiplies s^(n-1-k)
+            row.append(RationalFunction(num, den) + R.FIELD(D[i][j]))
         rows.append(row)
     return R.matrix(rows)
 
