@@ -10,6 +10,9 @@ examples/devices/harmonic_drive_joint.toml (motor-side encoder and accelerometer
 rigid master (the paper's rotor) with that two-inertia slave.  The 4ch baseline's DOB
 assumes rigid sides and refuses such a device; it is listed as refused.
 
+The whole-process time of ``design PRESET --json`` against its goal of 0.5 s, with the
+libraries' own import as a baseline, is benchmarks/startup_speed.py's.
+
 Run: .venv/bin/python benchmarks/design_speed.py [--repeats 5] [--cli-repeats 3]
 """
 
