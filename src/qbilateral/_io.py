@@ -180,6 +180,19 @@ def save_figure(fig, path, dpi: int = 110, *, make_parents: bool = True) -> None
         raise
 
 
+#: The staging directories of the output sets being written now (staged_output_dir): a
+#: process ended at once by the work budget's hard deadline (_budget) removes them first,
+#: since it runs no finally block.
+_LIVE_STAGES: set = set()
+
+
+def remove_live_stages() -> None:
+    """Remove every staging directory still open (before an immediate ``os._exit``)."""
+    for stage in list(_LIVE_STAGES):
+        shutil.rmtree(stage, ignore_errors=True)
+        _LIVE_STAGES.discard(stage)
+
+
 @contextlib.contextmanager
 def staged_output_dir(path, what: str = "out"):
     """Context manager for an all-or-nothing output set in directory ``path``.
@@ -206,6 +219,7 @@ def staged_output_dir(path, what: str = "out"):
         stage = Path(tempfile.mkdtemp(dir=parent, prefix=f".{target.name}.staging."))
     except OSError as exc:
         raise ParameterError(what, str(target), f"a directory that can be written ({exc.strerror})") from None
+    _LIVE_STAGES.add(stage)
     try:
         os.chmod(stage, 0o777 & ~_umask())
         yield stage
@@ -227,6 +241,7 @@ def staged_output_dir(path, what: str = "out"):
             os.replace(f, dst)
     finally:
         shutil.rmtree(stage, ignore_errors=True)
+        _LIVE_STAGES.discard(stage)
 
 
 def read_input_file(path, what: str, max_bytes: int = MAX_INPUT_BYTES) -> str:

@@ -257,13 +257,15 @@ def _design_from_args(args):
     if getattr(args, "q_file", None) is None:
         # the static limits (Q_ORDER_MAX, the bounds) keep a preset design under about half a
         # minute even with 17-digit parameters; the work budget is the last guard
-        with work_budget("design parameters", args.preset):
+        with work_budget("design parameters", args.preset, exit_prog=f"qbilateral {args.command}"):
             return design(args.preset, params, device=device)
     formulation = PRESETS[args.preset][0]
     if formulation == "4ch":
         raise ParameterError("q-file", args.q_file, "used with a 2ch preset (4ch-dob has no Q)")
     qs = _read_q_file(args.q_file, formulation.endswith("divided"))
-    with work_budget("q-file", args.q_file):  # a user's Q bounds the work only loosely (see _budget)
+    # a user's Q bounds the work only loosely (see _budget); the hard deadline ends the
+    # process where one compiled call outlasts the alarm
+    with work_budget("q-file", args.q_file, exit_prog=f"qbilateral {args.command}"):
         return custom_design(formulation, *qs, params=params, device=device)
 
 

@@ -295,3 +295,35 @@ def test_the_work_budget_refuses_a_bad_setting(monkeypatch):
             budget_seconds()
     monkeypatch.setenv("QBILATERAL_WORK_BUDGET_S", "0")
     assert budget_seconds() == 0
+
+
+_SWALLOWING_BODY = """
+import sys, time
+from qbilateral._budget import work_budget
+from qbilateral._io import staged_output_dir
+with staged_output_dir(sys.argv[1], "plot") as stage:
+    (stage / "partial.png").write_text("x")
+    with work_budget("q-file", "q.json", seconds=0.5, exit_prog="qbilateral design"):
+        t0 = time.monotonic()
+        while time.monotonic() - t0 < 30:  # like a compiled call that ignores the alarm's
+            try:                            # exception (an extension swallowing it)
+                time.sleep(0.02)
+            except BaseException:
+                pass
+print("not stopped")
+"""
+
+
+def test_the_hard_deadline_ends_work_the_alarm_cannot_stop(tmp_path):
+    """Work that outlasts the alarm (one compiled call: a python-flint product of a large
+    Q ran 20 s past a 10 s budget) is ended by the command line's hard deadline: exit 2,
+    the one-line error, no output set or staging directory left behind."""
+    out = tmp_path / "plots"
+    t0 = time.perf_counter()
+    r = subprocess.run([sys.executable, "-c", _SWALLOWING_BODY, str(out)], capture_output=True, text=True, timeout=60)
+    assert time.perf_counter() - t0 < 15  # the body alone runs 30 s
+    assert r.returncode == 2 and "not stopped" not in r.stdout, (r.returncode, r.stdout, r.stderr)
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("qbilateral design: error: q-file must be a design whose exact")
+    assert "work budget of 0.5 s" in lines[0]
+    assert sorted(p.name for p in tmp_path.iterdir()) == []  # no set, no .plots.staging.*
