@@ -48,6 +48,7 @@ static int64_t layout(const qb_sim_params *p, double *w, qb_sim *s, double **ctr
     } else {
         off += 9 * (int64_t)n_grid + (24 + QB_SIM_BAND_PARAMS) * (int64_t)p->substeps + 2 * p->ctrl.n_in + 4;
     }
+    TAKE(s->expo_work, qbsim_expo_len(p)); /* the adaptive integrator's accelerator maps */
 #undef TAKE
     return off;
 }
@@ -315,11 +316,15 @@ int qbsim_init_opts(qb_sim *s, const qb_sim_params *p, double *work, int64_t wor
     int i, j, rc = 0;
     if (s == NULL || work == NULL || !valid_params(p))
         return QB_EINVAL;
-    if (work_len < layout(p, NULL, NULL, ctrl_state, act_ring, chan_state, sig_state))
+    /* the adaptive integrator's accelerator maps (sim_expo.c) are the workspace's last
+     * qbsim_expo_len doubles and optional: qb_sim_workspace_len counts them, a workspace
+     * without room for them runs every period on Dormand-Prince (the reference itself) */
+    if (work_len < layout(p, NULL, NULL, ctrl_state, act_ring, chan_state, sig_state) - qbsim_expo_len(p))
         return QB_ESIZE;
     s->p = p;
     s->run_flags = flags;
-    (void)layout(p, work, s, ctrl_state, act_ring, chan_state, sig_state);
+    if (layout(p, work, s, ctrl_state, act_ring, chan_state, sig_state) > work_len)
+        s->expo_work = NULL;
     s->n_sub = p->substeps;
     s->n_grid = 2 * p->substeps + 1;
     s->h = p->ts / p->substeps;
@@ -404,6 +409,7 @@ int qbsim_init_opts(qb_sim *s, const qb_sim_params *p, double *work, int64_t wor
                 return QB_EINVAL;
         }
         qbsim_adaptive_init(s);
+        qbsim_expo_init(s);
         s->fast = QBSIM_FAST_NONE; /* the fixed-step fast paths are not used */
         s->n_general[M] = s->n_general[S] = 0;
     } else {
@@ -616,6 +622,10 @@ void qb_sim_stats(const qb_sim *s, int64_t *stats)
     for (i = 0; s->adaptive && i < 3; ++i) {
         stats[2 + 2 * i] = s->n_ode[M][i];
         stats[3 + 2 * i] = s->n_ode[S][i];
+    }
+    if (s->adaptive) { /* periods the exact accelerator took (sim_expo.c) */
+        stats[8] = s->expo[M].n_acc;
+        stats[9] = s->expo[S].n_acc;
     }
 }
 

@@ -10,7 +10,9 @@
  *   sim_pwl.c    the fast path of the saturated-linear friction model (rotor.h);
  *   sim_grid.c   the operator's signals on the grid of half sub-steps;
  *   sim_ode.c    the adaptive reference integrator (Dormand-Prince 5(4), events) over the
- *                plant blocks of plant.h.
+ *                plant blocks of plant.h;
+ *   sim_expo.c   its exact-exponential accelerator (held linear modes, certified periods);
+ *   expm.c       the matrix exponential it builds its maps with.
  * The small helpers below are static inline so that every file's hot loops inline them as
  * the single file did. */
 #ifndef QBILATERAL_SIM_INTERNAL_H
@@ -76,6 +78,54 @@ typedef struct {
     double mom[3][QB_SIM_POLY_LEN]; /* sum_j G_j v_j^n, v_j = j / (n_grid - 1): polynomial e */
     double fold_s[2][3][QB_SIGNAL_MAX_SINES], fold_c[2][3][QB_SIGNAL_MAX_SINES]; /* motion, torque */
 } qb_sim_linperiod;
+
+/* Internal to sim_expo.c (the adaptive integrator's exact accelerator, docs/sim.md
+ * "Integrators"): per side and held mode (contact slot c: off / contact / clamped, times
+ * friction slot r: region + 1, or the tanh saturation's sign), the period's end map over
+ * q = (X0, 1, u[k], lag - u[k], the operator input at QBSIM_EXPO_NODES nodes) and the
+ * event functions' rows at the check points. */
+#define QBSIM_EXPO_MODES 9
+#define QBSIM_EXPO_NEV 4      /* event functions of one mode, at most */
+#define QBSIM_EXPO_NODES 6    /* the operator input's interpolation nodes v = 0, 0.2, .., 1 */
+#define QBSIM_EXPO_RCHK 3     /* its residual check points v = 0.1, 0.5, 0.9 */
+#define QBSIM_EXPO_NC_MIN 4   /* check intervals per period, at least */
+#define QBSIM_EXPO_NC_MAX 32  /* and at most (a stiffer mode is not accelerated) */
+#define QBSIM_EXPO_THETA 1.0  /* rho(plant part of M) x check interval, at most */
+/* the Hermite check's margin per unit of |g0| + |g1| + |h g0'| + |h g1'|: twice the cubic's
+ * interpolation error (rho h)^4 / 384 at rho h = QBSIM_EXPO_THETA */
+#define QBSIM_EXPO_MARGIN (2.0 * QBSIM_EXPO_THETA * QBSIM_EXPO_THETA * QBSIM_EXPO_THETA * QBSIM_EXPO_THETA / 384.0)
+#define QBSIM_EXPO_MAXW (3 + QBSIM_EXPO_NODES) /* the inputs' generator: 1, u, lag, chain */
+typedef struct {
+    int ok;      /* the mode is linear and its maps are built */
+    int nc, nev; /* check intervals (0: no event functions), event functions */
+    double *end; /* workspace, N x P: X(Ts) = end . q */
+    double *ev;  /* workspace, the functionals phi (value, h phi') at the nc + 1 check
+                  * points over q without its filter entry, column-major */
+    double *eh;  /* workspace, Z x Z (Z = P): z(t + h) = eh z(t), z = [X, w], h = Ts / nc */
+    double *gz;  /* workspace, nev x {g, h g'} x Z rows over z */
+    double *knorm; /* workspace, N: int_0^Ts |K_i|, K = e^{A s} b_e (x2) */
+    double *a, *d; /* workspace, event k = a[3k..3k+2] . phi + d[k] */
+    const double *xr; /* the maps act on X - xr (the side's xref in contact, else zero) */
+} qbsim_expo_mode;
+typedef struct {
+    int on;       /* this side may be accelerated */
+    int N, P, n_e; /* states (plant + filter), length of q, operator nodes in q (0 or 6) */
+    int nc;       /* check intervals per period (the finest any mode of the side asks for) */
+    double sw[QBSIM_EXPO_MAXW * QBSIM_EXPO_MAXW]; /* e^{S h}: the inputs w over an interval */
+    double chain[QBSIM_EXPO_NODES][QBSIM_EXPO_NODES]; /* w_k(0) = chain[k] . e_nodes */
+    int node_j[QBSIM_EXPO_NODES], chk_j[QBSIM_EXPO_RCHK]; /* grid index, or -1: evaluate */
+    double node_v[QBSIM_EXPO_NODES], chk_v[QBSIM_EXPO_RCHK];
+    double lw[QBSIM_EXPO_RCHK][QBSIM_EXPO_NODES]; /* the interpolant at the check points */
+    double lsum; /* 1 + max_k sum_j |lw[k][j]|: the residual's rounding scale */
+    double fric_thr; /* |v| / v_c from which tanh is +-1 exactly (checked at init) */
+    int nf, fidx[3]; /* the functionals the events read: th_contact, om_contact, v (-1: none) */
+    double xref[QB_PLANT_MAX_STATES + 1]; /* the contact maps act on X - xref (xref_init) */
+    double zero[QB_PLANT_MAX_STATES + 1];
+    double fun[3][QB_PLANT_MAX_STATES + 1];
+    qbsim_expo_mode mode[QBSIM_EXPO_MODES];
+    int64_t n_acc;   /* periods accelerated whole (counter) */
+    int64_t n_split; /* periods taken interval by interval (maps and Dormand-Prince) */
+} qbsim_expo_side;
 
 /** The whole simulation state, struct qb_sim of sim.h (opaque there; caller-owned, large
  *  tables live in the workspace). */
@@ -148,6 +198,10 @@ struct qb_sim {
     double ode_h[2];
     int ode_mode[2][3];
     int64_t n_ode[2][3];
+    /* sim_expo.c: the exact accelerator of the adaptive integrator, per side; its maps in
+     * the workspace (qbsim_expo_len doubles from expo_work) */
+    qbsim_expo_side expo[2];
+    double *expo_work; /* NULL: the caller's workspace has no room for them (accelerator off) */
     /* sim.c: acc_on = the accelerometers are simulated (not absent, and read by a controller
      * row, by a logged acc_meas_* signal or by a plant-only caller; sim.h step 4); the
      * output's columns: log_sig[c] = the QB_LOG_* signal of column c, n_log of them
@@ -357,9 +411,11 @@ static inline void master_period(const qb_sim_linperiod *Lm, double thm, double 
 /* Flags of the internal entry points below (not part of the parameters, so not of the ABI
  * that callers fill in): QBSIM_RUN_FORCE_GENERAL never takes the RK4 fast paths (every
  * sub-step stage by stage), for the tests that compare a fast path with the general one. */
-enum { QBSIM_RUN_FORCE_GENERAL = 1u };
-/* Flags this core knows (qbsim_run_opts refuses others with QB_EINVAL). */
-#define QBSIM_RUN_KNOWN_FLAGS 1u
+enum { QBSIM_RUN_FORCE_GENERAL = 1u, QBSIM_RUN_NO_ACCEL = 2u };
+/* QBSIM_RUN_NO_ACCEL: the adaptive integrator never takes its exact accelerator
+ * (sim_expo.c): every period by Dormand-Prince, for the tests that compare the two.
+ * Flags this core knows (qbsim_run_opts refuses others with QB_EINVAL). */
+#define QBSIM_RUN_KNOWN_FLAGS 3u
 /* Set by qb_sim_init_plant (sim.h, not a flag of qbsim_run_opts): the plant alone, its
  * drive commands from qb_sim_plant_step; the sampled part reads the sensors only. */
 #define QBSIM_RUN_PLANT_ONLY 0x100u
@@ -414,6 +470,20 @@ QBSIM_INTERNAL void qbsim_integrate_rk4_pwl(qb_sim *s);
  * entry or result, a singular Pade denominator).  For init-time use only (O(n^3)). */
 #define QBSIM_EXPM_MAX 24
 QBSIM_INTERNAL int qbsim_expm(int n, const double *A, double *E);
+/* sim_expo.c: the workspace doubles of the accelerator's maps (0 unless adaptive). */
+QBSIM_INTERNAL int64_t qbsim_expo_len(const qb_sim_params *p);
+/* sim_expo.c: build the accelerator's maps (after qbsim_adaptive_init). */
+QBSIM_INTERNAL void qbsim_expo_init(qb_sim *s);
+/* sim_expo.c: side `side` over the period [t_k, t_k + Ts] by the exact maps, when its held
+ * modes at t_k are linear (and the operator input is a polynomial within the tolerance):
+ * whole when no event function can change sign in it, else interval by interval with
+ * Dormand-Prince over the intervals the maps cannot take.  1, the state advanced; 0,
+ * nothing changed (Dormand-Prince takes the period); -1, the step budget ran out.  The
+ * caller has checked that the period has no input join. */
+QBSIM_INTERNAL int qbsim_expo_period(qb_sim *s, int side);
+/* sim_ode.c: Dormand-Prince over [t0, t1] of the period (from t_k) from X (NX doubles,
+ * updated) in the held modes, which it flips at the events: 0, or -1 (the step budget). */
+QBSIM_INTERNAL int qbsim_ode_span(qb_sim *s, int side, double *X, double t0, double t1);
 /* sim_ode.c: the adaptive integrator's initial state and modes (after the plant blocks). */
 QBSIM_INTERNAL void qbsim_adaptive_init(qb_sim *s);
 /* sim_ode.c: both sides over the period, Dormand-Prince 5(4) with events; QB_OK or

@@ -303,22 +303,25 @@ static double grow(double err)
     return fmin(5.0, fmax(0.2, 0.9 * pow(err, -0.2)));
 }
 
-/* One side over the period [t_k, t_k + Ts]: 0, or -1 when the step budget ran out. */
-static int side_period(qb_sim *s, int side)
+/* One side over [t0, T] of the period (from t_k; the whole period: 0, Ts) from the state
+ * Xio (updated), the held modes s->ode_mode and the step proposal s->ode_h: 0, or -1 when
+ * the step budget ran out.  T ends the last step like the sample instant (the accelerator,
+ * sim_expo.c, hands over the check intervals it cannot take). */
+static int dp_span(qb_sim *s, int side, double *Xio, double t0, double T)
 {
     const int N = s->plant[side].n + 1;
-    const double T = s->p->ts, hmin = 1e-12 * T;
-    double X[NX], Y[NX], K[7][NX], t = 0.0, h = s->ode_h[side];
+    const double Ts = s->p->ts, hmin = 1e-12 * Ts;
+    double X[NX], Y[NX], K[7][NX], t = t0, h = s->ode_h[side];
     int *mode = s->ode_mode[side], have_k1 = 0, n_ev = 0, rejected = 0, rc = 0;
     int64_t *count = s->n_ode[side], n_steps = 0;
-    double t_join = next_join(s, side, 0.0, T);
-    /* the interior check points' dense weights, once per period */
+    double t_join = next_join(s, side, t0, T);
+    /* the interior check points' dense weights, once per span */
     const int modal = has_modes(s, side);
     double qc[N_SUB_CHECK - 1][7];
     int qi;
     for (qi = 1; qi < N_SUB_CHECK; ++qi)
         dense_weights((double)qi / N_SUB_CHECK, qc[qi - 1]);
-    memcpy(X, s->ode_x[side], sizeof X);
+    memcpy(X, Xio, sizeof X);
     while (t < T) {
         double hh = h, err;
         int last = 0, at_join = 0, nat[N_MODES], first = -1, m;
@@ -406,7 +409,7 @@ static int side_period(qb_sim *s, int side)
                     if (ph == 0.0 || !(dph != 0.0))
                         break;
                     hn = hs - ph / dph;
-                    if (!(hn > 0.0 && hn <= hh) || fabs(hn - hs) <= 1e-15 * T)
+                    if (!(hn > 0.0 && hn <= hh) || fabs(hn - hs) <= 1e-15 * Ts)
                         break;
                     hs = hn;
                 }
@@ -440,12 +443,31 @@ static int side_period(qb_sim *s, int side)
         }
         if (!(last || at_join) || hh >= h) /* a step cut short by a step end keeps its proposal */
             h = hh * (rejected ? fmin(1.0, grow(err)) : grow(err));
-        h = fmin(fmax(h, hmin), T);
+        h = fmin(fmax(h, hmin), Ts);
         rejected = 0;
     }
-    memcpy(s->ode_x[side], X, sizeof X);
+    memcpy(Xio, X, sizeof X);
     s->ode_h[side] = h;
     return rc;
+}
+
+int qbsim_ode_span(qb_sim *s, int side, double *X, double t0, double t1)
+{
+    return dp_span(s, side, X, t0, t1);
+}
+
+/* One side over the period [t_k, t_k + Ts]: 0, or -1 when the step budget ran out. */
+static int side_period(qb_sim *s, int side)
+{
+    /* the exact accelerator (sim_expo.c): the period by its maps where the held modes are
+     * linear and certified to hold, Dormand-Prince only over the check intervals where they
+     * are not; it needs the operator input smooth over the period (no join) */
+    if (next_join(s, side, 0.0, s->p->ts) == HUGE_VAL) {
+        const int r = qbsim_expo_period(s, side);
+        if (r != 0)
+            return r > 0 ? 0 : -1;
+    }
+    return dp_span(s, side, s->ode_x[side], 0.0, s->p->ts);
 }
 
 int qbsim_integrate_adaptive(qb_sim *s)

@@ -47,6 +47,9 @@ def cc():
 
 #: csrc/src/sim_internal.h QBSIM_RUN_FORCE_GENERAL: never take the RK4 fast paths.
 RUN_FORCE_GENERAL = 1
+#: csrc/src/sim_internal.h QBSIM_RUN_NO_ACCEL: the adaptive integrator never takes its exact
+#: accelerator (sim_expo.c): every period by Dormand-Prince.
+RUN_NO_ACCEL = 2
 
 
 def run_opts(p, flags=0):

@@ -340,16 +340,17 @@ def run_stats(config, design=None, *, signals=None) -> tuple:
     -------
     (dict, dict)
         The logged signals (``signals`` as in :func:`simulate`), and ``{"general": (m, s), "steps": (m, s), "rejected": (m, s),
-        "events": (m, s)}``: RK4 sub-steps of the stage-by-stage path, and for
+        "events": (m, s), "accelerated": (m, s)}``: RK4 sub-steps of the stage-by-stage path, and for
         ``timing.integrator = "adaptive"`` the Dormand-Prince steps tried, rejected and the
         events located (wall crossings, no-pull force zeros, friction region changes, and
-        the joins of the operator's input that were made step ends),
-        master and slave.
+        the joins of the operator's input that were made step ends), and the sample
+        periods its exact accelerator took whole (a linear held mode certified not to
+        change; no Dormand-Prince step), master and slave.
     """
     stats = (ctypes.c_int64 * N.N_STATS)()
     res = _run(config, design, stats, signals)
     v = list(stats)
-    names = ("general", "steps", "rejected", "events")
+    names = ("general", "steps", "rejected", "events", "accelerated")
     return res, {k: (v[2 * j], v[2 * j + 1]) for j, k in enumerate(names)}
 
 
