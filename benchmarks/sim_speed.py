@@ -27,9 +27,13 @@ reads), the same two columns, plus the share of RK4 sub-steps (master / slave) t
 general stage-by-stage path integrated (the rest took the precomputed maps).  Then the same
 files with the tanh regularization of the same friction (``plant.*.friction_model`` and
 ``feedforward.friction_model`` = ``"tanh"``), the same columns: the general path wherever
-tanh is not saturated.
+tanh is not saturated.  Then the same files on the adaptive reference integrator (its default
+tolerance, with its exact accelerator) beside RK4 x 10, with the share of sample periods the
+accelerator took whole per side, and a two-inertia device under 2ch-miso: the issue's goal
+lines are measured on the adaptive integrator.
 
-Usage: ``python benchmarks/sim_speed.py [--duration 20] [--repeats 5] [--numpy-duration 0.3]``
+Usage: ``python benchmarks/sim_speed.py [--duration 20] [--repeats 5] [--numpy-duration 0.3]
+[--adaptive-only]``
 """
 
 from __future__ import annotations
@@ -239,18 +243,22 @@ def paper_table(title, changes, repeats, share_fmt):
 
 def adaptive_tables(repeats):
     """The adaptive reference integrator (timing.integrator = "adaptive", its default
-    tolerances) on the paper's scenario files as they are and with the tanh friction
-    (plant and feed-forward), and a two-inertia true plant
-    (examples/devices/harmonic_drive_joint.toml on both sides) under the paper's 2ch-miso
-    controller on the case-1 aluminium scenario, with the issue's goal lines; the
-    Dormand-Prince steps tried per period and side (master/slave, run_stats) beside each."""
+    tolerances, with its exact accelerator) on the paper's scenario files as they are and
+    with the tanh friction (plant and feed-forward), side by side with RK4 x 10 on the same
+    configuration, and a two-inertia true plant (examples/devices/harmonic_drive_joint.toml
+    on both sides) under the paper's 2ch-miso controller on the case-1 aluminium scenario,
+    with the issue's goal lines (measured on the adaptive integrator).  Beside each: the
+    share of sample periods the accelerator took whole (master/slave, run_stats
+    "accelerated"; the others ran interval by interval or on Dormand-Prince) and the steps
+    per period and side (every kind: Dormand-Prince steps and the exact ones).  Returns the
+    goal figures."""
     from qbilateral.sim.core import run_stats
     from qbilateral.experiments.scenarios import load_experiment, method_config
 
     root = HERE.parent / "scenarios"
-    reps = max(1, min(repeats, 2))  # the adaptive runs are slow: fewer repeats
-    print(f'\nadaptive integrator (timing.integrator = "adaptive", default rtol/atol), paper scenarios, best of {reps}')
-    print(f"{'file':22s} {'method':>6s} {'preset':18s} {'friction':>16s} {'simulate()':>12s} {'steps/period m/s':>18s}")
+    print(f'\nadaptive integrator (timing.integrator = "adaptive", default rtol/atol, exact accelerator) beside RK4 x 10, paper scenarios, best of {repeats}')
+    print(f"{'file':22s} {'method':>6s} {'preset':18s} {'friction':>14s} {'RK4 x 10':>10s} {'adaptive':>10s} "
+          f"{'qb_sim_run':>11s} {'accelerated m/s':>16s} {'steps/period m/s':>17s}")  # fmt: skip
     worst = {}
     tanh = {"plant.master.friction_model": "tanh", "plant.slave.friction_model": "tanh", "feedforward.friction_model": "tanh"}
     for fric, extra in (("as in the file", {}), ("tanh", tanh)):
@@ -258,26 +266,44 @@ def adaptive_tables(repeats):
             exp = load_experiment(root / fname)
             for m in methods:
                 cfg, des = method_config(exp, m)
-                cfg = cfg.replace(**{"timing.integrator": "adaptive", "timing.duration": min(cfg.timing.duration, 2.0), **extra})
-                t = best_of(lambda: simulate(cfg, des), reps)
-                rtf = cfg.timing.duration / t
-                steps = run_stats(cfg, des)[1]["steps"]
-                per = "/".join(f"{v / cfg.timing.n_samples:.1f}" for v in steps)
+                cfg_rk4 = cfg.replace(**extra) if extra else cfg
+                cfg = cfg.replace(**{"timing.integrator": "adaptive", **extra})
+                dur = cfg.timing.duration
+                t_rk4 = best_of(lambda: simulate(cfg_rk4, des), repeats)
+                t = best_of(lambda: simulate(cfg, des), repeats)
+                t_core = best_of(core_call(cfg, des), repeats)
+                st = run_stats(cfg, des)[1]
+                n = cfg.timing.n_samples
+                acc = "/".join(f"{v / n:.1%}" for v in st["accelerated"])
+                per = "/".join(f"{v / n:.2f}" for v in st["steps"])
+                rtf = dur / t
                 worst[(fric, fname)] = min(worst.get((fric, fname), float("inf")), rtf)
-                print(f"{fname:22s} {m:6d} {cfg.controller.preset:18s} {fric:>16s} {rtf:11.0f}x {per:>18s}")
+                print(f"{fname:22s} {m:6d} {cfg.controller.preset:18s} {fric:>14s} {dur / t_rk4:9.0f}x {rtf:9.0f}x "
+                      f"{dur / t_core:10.0f}x {acc:>16s} {per:>17s}")  # fmt: skip
     from qbilateral.device import load_device
 
     joint = load_device(HERE.parent / "examples" / "devices" / "harmonic_drive_joint.toml")
     exp = load_experiment(root / "case1_aluminium.toml")
     cfg, des = method_config(exp, 2)
     # the integrator first: every intermediate copy is validated, and a non-rigid side needs it
-    cfg2 = cfg.replace(**{"timing.integrator": "adaptive", "timing.duration": 2.0, "accelerometer.gravity": False,
+    cfg2 = cfg.replace(**{"timing.integrator": "adaptive", "accelerometer.gravity": False,
                           "plant.master": joint.master, "plant.slave": joint.slave})  # fmt: skip
-    t = best_of(lambda: simulate(cfg2, des), reps)
-    print(f"two-inertia joint (both sides), 2ch-miso, case-1 aluminium, adaptive: {cfg2.timing.duration / t:.0f}x real time")
-    print(f"goal >= 1000x with the reference integrator at its default tolerance (case 1): slowest {worst.get(('as in the file', 'case1_aluminium.toml'), 0):.0f}x; "
-          f"goal >= 500x with tanh friction: slowest {min(v for (f, _), v in worst.items() if f == 'tanh'):.0f}x; "
-          f"goal >= 500x for the two-inertia device: {cfg2.timing.duration / t:.0f}x")  # fmt: skip
+    t = best_of(lambda: simulate(cfg2, des), repeats)
+    st = run_stats(cfg2, des)[1]
+    n = cfg2.timing.n_samples
+    acc = "/".join(f"{v / n:.1%}" for v in st["accelerated"])
+    two = cfg2.timing.duration / t
+    print(f"two-inertia joint (both sides), 2ch-miso, case-1 aluminium, adaptive: {two:.0f}x real time "
+          f"(accelerated m/s {acc})")  # fmt: skip
+    goals = {
+        "case 1": worst.get(("as in the file", "case1_aluminium.toml"), 0.0),
+        "tanh": min(v for (f, _), v in worst.items() if f == "tanh"),
+        "two-inertia": two,
+    }
+    print(f"goal >= 1000x with the reference integrator at its default tolerance (case 1): slowest {goals['case 1']:.0f}x; "
+          f"goal >= 500x with tanh friction: slowest {goals['tanh']:.0f}x; "
+          f"goal >= 500x for the two-inertia device: {goals['two-inertia']:.0f}x")  # fmt: skip
+    return goals
 
 
 def main():
@@ -286,8 +312,12 @@ def main():
     ap.add_argument("--repeats", type=int, default=5, help="best of this many runs [unitless] (5)")
     ap.add_argument("--numpy-duration", type=float, default=0.3, help="simulated time of the numpy loop [s] (0.3)")
     ap.add_argument("--batch", type=int, default=8, help="scenario variations in the batch [unitless] (8)")
+    ap.add_argument("--adaptive-only", action="store_true", help="only the adaptive integrator's table and goal lines")
     args = ap.parse_args()
     dur, R = args.duration, args.repeats
+    if args.adaptive_only:
+        adaptive_tables(R)
+        return
     designs = {}
     print(f"RK4 x 10 sub-steps (default), aluminium wall, {dur:g} s runs, best of {R} (wall clock; shared machine)")
     print(f"{'':8s} {'preset':18s} {'simulate()':>12s} {'qb_sim_run':>12s}")
@@ -341,13 +371,14 @@ def main():
     print(f"\nbatch of {n} x {bdur:g} s (2ch-miso stiffness sweep): simulate_batch(workers=2) {n / t_par:.1f} runs/s, "
           f"sequential {n / t_seq:.1f} runs/s, ratio {t_seq / t_par:.2f}x")  # fmt: skip
 
-    adaptive_tables(R)
+    goals = adaptive_tables(R)
 
-    # the goal: >= 1000x real time for the case-1 methods on one core
+    # the goals (issue 10): on the reference integrator, with RK4 x 10 beside them
     c1_paper = min(v for (f, _), v in paper.items() if f.startswith("case1"))
     c1_default = min(v for (c, _), v in speeds.items() if c == "case 1")
-    print(f"\ngoal >= 1000x, case-1 methods, simulate(): slowest on the paper's case-1 file {c1_paper:.0f}x, "
-          f"on the default scenario {c1_default:.0f}x")  # fmt: skip
+    print(f"\ngoal >= 1000x, case-1 methods, simulate(), adaptive (reference) integrator: slowest {goals['case 1']:.0f}x "
+          f"(RK4 x 10: {c1_paper:.0f}x on the paper's case-1 file, {c1_default:.0f}x on the default scenario); "
+          f"goal >= 500x tanh friction: {goals['tanh']:.0f}x; goal >= 500x two-inertia 2ch-miso: {goals['two-inertia']:.0f}x")  # fmt: skip
 
 
 if __name__ == "__main__":
