@@ -25,18 +25,36 @@
  *
  * Certification (the accelerator returns what the reference integrator would: the same
  * modes throughout).  Every event function of a mode is affine in X (wall crossing, the
- * no-pull force, |v| = v_c, the tanh saturation bound), so its value g and rate g' at the
- * check points t_i = i Ts / n_c are rows over q too, precomputed from e^{M t_i}.  The period
- * is taken when every g_i > 0 (each oriented so that > 0 keeps the mode) and the cubic
- * Hermite interpolant of every interval (g, g' at both ends) stays above a small margin
- * (its Bernstein control points, else its exact minimum).  n_c comes from the mode's
- * fastest time scale: rho(M) Ts / n_c <= QBSIM_EXPO_THETA (0.5; rho bounded from above by
- * ||M^k||^(1/k), k = 1024), at least QBSIM_EXPO_NC_MIN (8): on an interval where every mode
- * of g moves by at most e^0.5, the Hermite cubic's error is h^4 max|g''''| / 384 ~ 1.6e-4 of
- * g's modal amplitudes, which the margin covers; the reference's own check is a sign test
- * at 4 points of each step, whose length its stability bounds by rho h <= 3.3 (spacing
- * rho h / 4 <= 0.83), so this is at least as dense and sees a graze between points that a
- * sign test misses.  A mode whose n_c would exceed QBSIM_EXPO_NC_MAX is not accelerated.
+ * no-pull force, |v| = v_c, the tanh saturation bound) and reads at most three linear
+ * functionals of the state (contact angle and speed, the friction's velocity), whose value
+ * and rate at the check points t_i = i Ts / n_c are rows over q, precomputed from e^{M t_i}
+ * (column-major: one pass of independent sums per period).  The period is taken whole when
+ * every g_i > 0 (each oriented so that > 0 keeps the mode) and the cubic Hermite
+ * interpolant of every interval (g, h g' at both ends) stays above the margin
+ * QBSIM_EXPO_MARGIN (|g0| + |g1| + |h g0'| + |h g1'|) (its Bernstein control points, else
+ * its exact minimum).  n_c comes from the mode's fastest time scale: rho Ts / n_c <=
+ * QBSIM_EXPO_THETA = 1, rho the spectral radius of the plant-and-inputs part of M (the
+ * filter does not act back and no event reads it), bounded from above by ||M^k||^(1/k),
+ * at least QBSIM_EXPO_NC_MIN = 4 intervals.  Why that density: on an interval where no
+ * mode of g moves by more than e^1, the Hermite cubic's error h^4 max|g''''| / 384 is about
+ * (rho h)^4 / 384 = 2.6e-3 of g's modal scale, and the margin is twice that of the scale
+ * |g| + |h g'| seen at the ends (a heuristic where modes cancel in g, stated as such); the
+ * reference integrator's own check is a sign test at 4 points of each step, and its steps
+ * are bounded by its stability, rho h <= 3.3, so its points are rho h / 4 <= 0.83 apart
+ * where the plant sets the step: the same density, and a graze between two points that a
+ * sign test misses is seen here by the slopes.  A mode whose n_c would exceed
+ * QBSIM_EXPO_NC_MAX (32) is not accelerated (the band of the saturated-linear friction at
+ * the paper's values needs 14).
+ *
+ * A period that fails the test goes interval by interval on the side's common grid (the
+ * finest n_c of its modes): an interval by its mode's map e^{M h} on z = [X, w] where the
+ * same test holds on it, else by Dormand-Prince over that interval alone (which locates
+ * the event and flips the mode); the inputs w go on exactly either way.  So an event costs
+ * Dormand-Prince steps over one check interval, not over the period.
+ *
+ * Rounding.  In contact the maps act on X - X_ref, X_ref = the plant at rest with its
+ * contact point on the wall (xref_init): the wall force then comes from the penetration
+ * itself rather than from Ke th_c - Ke wall, two numbers 1e4 times larger than it.
  *
  * Operator input as a polynomial.  The six nodes are v = 0, 0.2, ..., 1 (grid points of the
  * period's operator grid where they fall on it, else evaluated); a press-cycle segment is a
@@ -317,14 +335,15 @@ static int event_rows(const qb_sim *s, int side, int c, int r, double a[QBSIM_EX
 
 /* ------------------------------------------------------------- init ---- */
 
-/* An upper bound of the spectral radius of the Z x Z matrix M: ||M^k||_1^(1/k), k = 2^10,
- * by repeated squaring with renormalization (>= rho for every k; -> rho). */
+/* An upper bound of the spectral radius of the Z x Z matrix M: ||M^k||_1^(1/k), k = 2^8,
+ * by repeated squaring with renormalization (>= rho for every k; -> rho: a non-normal M's
+ * condition kappa inflates it by kappa^(1/k), 1.07 for kappa = 1e8). */
 static double spectral_bound(int Z, const double *M)
 {
     double B[ZMAX * ZMAX], C[ZMAX * ZMAX], logn = 0.0, nrm = 0.0;
     int it, i, j, l;
     memcpy(B, M, sizeof(double) * (size_t)(Z * Z));
-    for (it = 0; it <= 10; ++it) {
+    for (it = 0; it <= 8; ++it) {
         nrm = 0.0;
         for (j = 0; j < Z; ++j) {
             double cs = 0.0;
@@ -337,7 +356,7 @@ static double spectral_bound(int Z, const double *M)
         logn += log(nrm) / (double)(1 << it); /* ||M^(2^it)|| = exp(2^it logn) */
         for (i = 0; i < Z * Z; ++i)
             B[i] /= nrm;
-        if (it == 10)
+        if (it == 8)
             break;
         for (i = 0; i < Z; ++i)
             for (j = 0; j < Z; ++j) {
@@ -348,7 +367,7 @@ static double spectral_bound(int Z, const double *M)
             }
         memcpy(B, C, sizeof(double) * (size_t)(Z * Z));
     }
-    /* after the loop: ||M^(2^10)||^(1/2^10) = exp(logn) with the renormalizations folded */
+    /* after the loop: ||M^(2^8)||^(1/2^8) = exp(logn) with the renormalizations folded */
     return exp(logn);
 }
 
@@ -461,7 +480,6 @@ static int build_mode(qb_sim *s, int side, int c, int r, qbsim_expo_mode *md, do
     }
     /* the check density from the fastest time scale of what the event functions read: the
      * plant and the inputs (the filter does not act back, and no event reads it) */
-    rho = spectral_bound(Z, M);
     {
         double Mp[ZMAX * ZMAX];
         int a2 = 0;
@@ -475,6 +493,9 @@ static int build_mode(qb_sim *s, int side, int c, int r, qbsim_expo_mode *md, do
         }
         rho_p = spectral_bound(Z - 1, Mp);
     }
+    /* M is block triangular in the filter (it does not act back): its eigenvalues are the
+     * plant part's and -w_filter */
+    rho = fmax(rho_p, s->acc_w);
     /* a mode too stiff for the reference integrator's step budget (its explicit pair is
      * stable to rho h ~ 3.3): the reference refuses the run (QB_ESTEPS), and so the
      * accelerator leaves it to the reference rather than return what it would not */
