@@ -6,7 +6,7 @@ Subpackages: :mod:`qbilateral.design` (exact synthesis, realization, discretizat
 :mod:`qbilateral.sim` (the closed loop in the C core), :mod:`qbilateral.device` (device
 models), :mod:`qbilateral.sweep` (sweeps and tuning), :mod:`qbilateral.codegen` (C export).
 
-``import qbilateral`` is light: numpy, scipy, sympy, python-control and matplotlib are
+``import qbilateral`` is light: numpy, scipy, python-flint, python-control and matplotlib are
 imported when a name that needs them is first used (``qbilateral.design``,
 ``qbilateral.sim.simulate``, ...), not before.  Every public name is the object of the
 module that defines it (``qbilateral.design`` is :func:`qbilateral.design.presets.design`),

@@ -530,14 +530,12 @@ def main(argv=None) -> int:
 
 def _run(handler, args) -> int:
     """One command, its errors turned into one line and an exit status."""
-    from .sim.core import SimulationDiverged
-
     try:
         return handler(args)
     except ParameterError as exc:
         print(f"qbilateral {args.command}: error: {exc}", file=sys.stderr)
         return 2
-    except SimulationDiverged as exc:
+    except _simulation_diverged() as exc:  # evaluated when an exception gets here
         print(f"qbilateral {args.command}: error: {exc}; the closed loop is unstable with these values", file=sys.stderr)
         return 2
     except OSError as exc:  # a file system error: the path and the reason
@@ -550,6 +548,14 @@ def _run(handler, args) -> int:
         return 1
     except KeyboardInterrupt:  # Ctrl-C: output sets are staged, so nothing partial is left
         return _interrupted(args.command)
+
+
+def _simulation_diverged():
+    """``SimulationDiverged`` once qbilateral.sim.core is loaded (a run that diverged loaded
+    it), else ``()``, which matches nothing: importing the module (concurrent.futures, the
+    C core's wrappers) only to name the class would cost every command, design --json too."""
+    core = sys.modules.get("qbilateral.sim.core")
+    return core.SimulationDiverged if core is not None else ()
 
 
 def _interrupted(command: str) -> int:

@@ -11,7 +11,7 @@
 - :func:`ss_filter`: the core's controller block over a signal (parity with scipy).
 
 The scenario and run names are imported from their modules on first use (numpy; the
-design a run needs, sympy): ``import qbilateral.sim`` itself costs nothing.
+design a run needs, python-flint): ``import qbilateral.sim`` itself costs nothing.
 """
 
 from typing import TYPE_CHECKING
