@@ -58,8 +58,9 @@
  *
  * Operator input as a polynomial.  The six nodes are v = 0, 0.2, ..., 1 (grid points of the
  * period's operator grid where they fall on it, else evaluated); a press-cycle segment is a
- * quintic in t (exact), a CSV logged at the sample rate is linear in the period (exact),
- * other inputs (sines) are approximated.  The interpolant is checked at v = 0.1, 0.5, 0.9
+ * quintic in t (exact), a CSV torque is linear between its samples (exact), so periods
+ * with those inputs (and no join inside) need no check; the sines are approximated, and
+ * for them the interpolant is checked at v = 0.1, 0.5, 0.9
  * against the signal: with r the largest residual there, the input error |e - p| <= 2 r
  * (assumed; the residual of a smooth signal is largest near the ends, where two check
  * points are), and its effect on state i at Ts is at most 2 r int_0^Ts |K_i(s)| ds, K(s) =
@@ -526,9 +527,17 @@ static int build_mode(qb_sim *s, int side, int c, int r, qbsim_expo_mode *md, do
     md->a = md->knorm + N;
     md->d = md->a + 3 * QBSIM_EXPO_NEV;
     for (k = 0; k < nev; ++k) {
+        int used = 0;
         md->d[k] = dg[k];
-        for (fi = 0; fi < 3; ++fi)
+        md->ef[2 * k] = 0;
+        md->ef[2 * k + 1] = -1;
+        for (fi = 0; fi < 3; ++fi) {
             md->a[3 * k + fi] = ea[k][fi];
+            if (ea[k][fi] != 0.0 && fi < nf)
+                md->ef[2 * k + (used++ ? 1 : 0)] = fi;
+        }
+        if (used > 2) /* event_rows builds none such */
+            return -1;
     }
     for (i = 0; i < N; ++i)
         md->knorm[i] = 0.0;
@@ -743,6 +752,14 @@ void qbsim_expo_init(qb_sim *s)
             E->node_j[j] = fabs(x - floor(x + 0.5)) < 1e-9 ? (int)floor(x + 0.5) : -1;
             E->node_v[j] = vn[j];
         }
+        E->on_grid = 1;
+        for (j = 0; j < QBSIM_EXPO_NODES; ++j)
+            E->on_grid &= E->node_j[j] >= 0;
+        /* a press segment is a quintic in t, a CSV torque linear between its samples, a
+         * zero signal zero: over a period without a join (the only ones that get here) the
+         * quintic through the nodes is the input itself, no residual to check; only the
+         * sines are approximated */
+        E->exact_poly = p->op.motion.type != QB_SIGNAL_SINES && p->op.torque.type != QB_SIGNAL_SINES;
         for (k = 0; k < QBSIM_EXPO_RCHK; ++k) {
             const double x = vr[k] * (double)(ng - 1);
             E->chk_j[k] = fabs(x - floor(x + 0.5)) < 1e-9 ? (int)floor(x + 0.5) : -1;
@@ -844,12 +861,23 @@ static void gemv_cols(const double *A, const double *x, int nr, int nc, double *
         y[r + 2] = y2;
         y[r + 3] = y3;
     }
-    for (; r < nr; ++r) {
-        double acc = 0.0;
+    if (r < nr) { /* the last 1-3 rows in one pass */
+        const int left = nr - r;
+        double y0 = 0.0, y1 = 0.0, y2 = 0.0;
         const double *a = A + r;
-        for (j = 0; j < nc; ++j, a += nr)
-            acc += a[0] * x[j];
-        y[r] = acc;
+        for (j = 0; j < nc; ++j, a += nr) {
+            const double xj = x[j];
+            y0 += a[0] * xj;
+            if (left > 1)
+                y1 += a[1] * xj;
+            if (left > 2)
+                y2 += a[2] * xj;
+        }
+        y[r] = y0;
+        if (left > 1)
+            y[r + 1] = y1;
+        if (left > 2)
+            y[r + 2] = y2;
     }
 }
 
@@ -996,13 +1024,22 @@ int qbsim_expo_period(qb_sim *s, int side)
     q[N] = 1.0;
     q[N + 1] = s->act[side].u;
     q[N + 2] = s->act[side].lag - s->act[side].u;
-    if (E->n_e > 0)
-        for (k = 0; k < QBSIM_EXPO_NODES; ++k)
-            q[N + 3 + k] = op_input(s, E->node_j[k], E->node_v[k]);
+    if (E->n_e > 0) {
+        if (E->on_grid && s->grid_ok) { /* the nodes are grid points (the usual case) */
+            const double kh = s->p->op.stiffness, kd = s->p->op.damping * s->p->op.damping_intended;
+            for (k = 0; k < QBSIM_EXPO_NODES; ++k) {
+                const int j = E->node_j[k];
+                q[N + 3 + k] = (kh * s->thi[j] + kd * s->thid[j]) + s->tauh[j];
+            }
+        } else {
+            for (k = 0; k < QBSIM_EXPO_NODES; ++k)
+                q[N + 3 + k] = op_input(s, E->node_j[k], E->node_v[k]);
+        }
+    }
     gemv_cols(md->end, q, N, P, X1);
     for (o = 0; o < N; ++o)
         X1[o] += md->xr[o];
-    if (E->n_e > 0) { /* the interpolation residual against the stated tolerance */
+    if (E->n_e > 0 && !E->exact_poly) { /* the interpolation residual against the stated tolerance */
         double res = 0.0, emax = 0.0;
         for (k = 0; k < QBSIM_EXPO_NODES; ++k)
             emax = fmax(emax, fabs(q[N + 3 + k]));
@@ -1026,37 +1063,37 @@ int qbsim_expo_period(qb_sim *s, int side)
          * values at G + 2 f n1, its slopes at G + (2 f + 1) n1), then each event function's,
          * and the tests as branch-free sums over the points (vectorized) */
         enum { NP = QBSIM_EXPO_NC_MAX + 1 };
-        double G[NP * 3 * 2], g[NP], m[NP], q1[NX + 2 + QBSIM_EXPO_NODES];
+        double G[NP * 3 * 2], q1[NX + 2 + QBSIM_EXPO_NODES];
         const int nf = E->nf, n1 = md->nc + 1;
         memcpy(q1, q, sizeof(double) * (size_t)(N - 1));
         memcpy(q1 + N - 1, q + N, sizeof(double) * (size_t)(P - N));
         gemv_cols(md->ev, q1, n1 * nf * 2, P - 1, G);
-        static const double zeros[NP] = {0.0};
-        const double *gv0 = G, *gv1 = nf > 1 ? G + 2 * n1 : zeros, *gv2 = nf > 2 ? G + 4 * n1 : zeros;
-        const double *gs0 = G + n1, *gs1 = nf > 1 ? G + 3 * n1 : zeros, *gs2 = nf > 2 ? G + 5 * n1 : zeros;
         for (k = 0; k < md->nev; ++k) {
-            const double *a = md->a + 3 * k, a0 = a[0], a1 = a[1], a2 = a[2], d0 = md->d[k];
+            /* one pass over the points: the value's sign at each, and each interval's
+             * Hermite cubic by its Bernstein control points against the margin (its own
+             * error, ~ (rho h)^4 / 384 of g's scale: module comment); an interval that
+             * fails that is tested exactly.  An event reads one functional (the wall, the
+             * friction bounds) or two (the no-pull force): ev_f[k] */
+            const double *a = md->a + 3 * k, d0 = md->d[k];
+            const int f0 = md->ef[2 * k], f1 = md->ef[2 * k + 1];
+            const double a0 = a[f0], a1 = f1 >= 0 ? a[f1] : 0.0;
+            const double *gv0 = G + 2 * f0 * n1, *gs0 = gv0 + n1;
+            const double *gv1 = f1 >= 0 ? G + 2 * f1 * n1 : gv0, *gs1 = gv1 + n1;
+            double gp = 0.0, mp = 0.0, sp = 0.0;
             int bad = 0;
-            for (i = 0; i < n1; ++i) {
-                g[i] = d0 + ((a0 * gv0[i] + a1 * gv1[i]) + a2 * gv2[i]);
-                m[i] = (a0 * gs0[i] + a1 * gs1[i]) + a2 * gs2[i];
-                bad |= !(g[i] > 0.0);
-            }
-            if (!bad) {
-                /* each interval's Hermite cubic by its Bernstein control points against the
-                 * margin (its own error, ~ (rho h)^4 / 384 of g's scale: module comment);
-                 * an interval that fails that is tested exactly */
-                double sc[NP];
-                for (i = 0; i < n1; ++i)
-                    sc[i] = QBSIM_EXPO_MARGIN * (fabs(g[i]) + fabs(m[i]));
-                for (i = 1; i < n1; ++i) {
-                    const double mg = sc[i - 1] + sc[i];
-                    const double b1 = g[i - 1] + m[i - 1] * (1.0 / 3.0), b2 = g[i] - m[i] * (1.0 / 3.0);
-                    if (!(b1 > mg && b2 > mg) && !hermite_min_clear(g[i - 1], m[i - 1], g[i], m[i], mg)) {
-                        bad = 1;
-                        break;
-                    }
+            for (i = 0; i < n1 && !bad; ++i) {
+                const double gi = d0 + (a0 * gv0[i] + a1 * gv1[i]);
+                const double mi = a0 * gs0[i] + a1 * gs1[i];
+                const double si = QBSIM_EXPO_MARGIN * (fabs(gi) + fabs(mi));
+                bad = !(gi > 0.0);
+                if (!bad && i > 0) {
+                    const double mg = sp + si;
+                    if (!(gp + mp * (1.0 / 3.0) > mg && gi - mi * (1.0 / 3.0) > mg))
+                        bad = !hermite_min_clear(gp, mp, gi, mi, mg);
                 }
+                gp = gi;
+                mp = mi;
+                sp = si;
             }
             if (bad) {
                 ++E->n_split;

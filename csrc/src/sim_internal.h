@@ -105,12 +105,14 @@ typedef struct {
     double *gz;  /* workspace, nev x {g, h g'} x Z rows over z */
     double *knorm; /* workspace, N: int_0^Ts |K_i|, K = e^{A s} b_e (x2) */
     double *a, *d; /* workspace, event k = a[3k..3k+2] . phi + d[k] */
+    int ef[2 * QBSIM_EXPO_NEV]; /* the (at most two) functionals event k reads (-1: none) */
     const double *xr; /* the maps act on X - xr (the side's xref in contact, else zero) */
 } qbsim_expo_mode;
 typedef struct {
     int on;       /* this side may be accelerated */
     int N, P, n_e; /* states (plant + filter), length of q, operator nodes in q (0 or 6) */
     int nc;       /* check intervals per period (the finest any mode of the side asks for) */
+    int on_grid, exact_poly; /* the nodes are grid points; the input is a polynomial itself */
     double sw[QBSIM_EXPO_MAXW * QBSIM_EXPO_MAXW]; /* e^{S h}: the inputs w over an interval */
     double chain[QBSIM_EXPO_NODES][QBSIM_EXPO_NODES]; /* w_k(0) = chain[k] . e_nodes */
     int node_j[QBSIM_EXPO_NODES], chk_j[QBSIM_EXPO_RCHK]; /* grid index, or -1: evaluate */
