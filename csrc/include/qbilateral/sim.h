@@ -187,12 +187,13 @@ int qb_sim_run(const qb_sim_params *p, double *work, int64_t work_len, double *o
 int qb_sim_run_counted(const qb_sim_params *p, double *work, int64_t work_len, double *out,
                        int64_t n_rows, int64_t *rows_done, int64_t *n_general);
 /** qb_sim_run, also reporting QB_SIM_N_STATS counters in stats (may be NULL): RK4 sub-steps
- *  of the general path (master, slave), then for the adaptive integrator steps tried,
- *  steps rejected and events located (master, slave each; an event is a located crossing
- *  or a join of the operator's input made a step end, sim_ode.c), then the sample periods
- *  its exact accelerator integrated without Dormand-Prince steps (master, slave; a linear
- *  held mode certified not to change in the period, sim_expo.c).  For tests and
- *  benchmarks. */
+ *  of the general path (master, slave), then for the adaptive integrator steps tried
+ *  (Dormand-Prince steps, and the exact accelerator's: a whole period or one check interval
+ *  by its maps is one step), steps rejected and events located (master, slave each; an
+ *  event is a located crossing or a join of the operator's input made a step end,
+ *  sim_ode.c), then the sample periods its exact accelerator integrated whole, without
+ *  Dormand-Prince steps (master, slave; a linear held mode certified not to change in the
+ *  period, sim_expo.c).  For tests and benchmarks. */
 #define QB_SIM_N_STATS 10
 int qb_sim_run_stats(const qb_sim_params *p, double *work, int64_t work_len, double *out,
                      int64_t n_rows, int64_t *rows_done, int64_t *stats);

@@ -341,9 +341,10 @@ def run_stats(config, design=None, *, signals=None) -> tuple:
     (dict, dict)
         The logged signals (``signals`` as in :func:`simulate`), and ``{"general": (m, s), "steps": (m, s), "rejected": (m, s),
         "events": (m, s), "accelerated": (m, s)}``: RK4 sub-steps of the stage-by-stage path, and for
-        ``timing.integrator = "adaptive"`` the Dormand-Prince steps tried, rejected and the
-        events located (wall crossings, no-pull force zeros, friction region changes, and
-        the joins of the operator's input that were made step ends), and the sample
+        ``timing.integrator = "adaptive"`` the steps tried (Dormand-Prince's and the exact
+        accelerator's: a period or a check interval by its maps is one step), rejected and
+        the events located (wall crossings, no-pull force zeros, friction region changes,
+        and the joins of the operator's input that were made step ends), and the sample
         periods its exact accelerator took whole (a linear held mode certified not to
         change; no Dormand-Prince step), master and slave.
     """
