@@ -1059,9 +1059,9 @@ int qbsim_expo_period(qb_sim *s, int side)
         if (!(fabs(X1[o]) < HUGE_VAL))
             return 0;
     if (md->nc > 0) {
-        /* every functional's value and slope at the check points (rows of G: functional f's
-         * values at G + 2 f n1, its slopes at G + (2 f + 1) n1), then each event function's,
-         * and the tests as branch-free sums over the points (vectorized) */
+        /* every functional's value and slope at the check points in one pass of
+         * independent sums (rows of G: functional f's values at G + 2 f n1, its slopes at
+         * G + (2 f + 1) n1), then each event function's test in one pass over the points */
         enum { NP = QBSIM_EXPO_NC_MAX + 1 };
         double G[NP * 3 * 2], q1[NX + 2 + QBSIM_EXPO_NODES];
         const int nf = E->nf, n1 = md->nc + 1;
