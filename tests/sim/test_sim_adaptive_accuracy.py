@@ -34,6 +34,19 @@ def _run(doc, **timing):
     return run_stats(ScenarioConfig.from_dict({**doc, "timing": {**doc["timing"], **timing}}))
 
 
+def _run_dp(doc, **timing):
+    """The adaptive integrator with its exact accelerator disabled (Dormand-Prince alone)."""
+    from qbilateral.sim import build_params, design_for
+    from qbilateral.sim import _native as N
+    from sim_support import RUN_NO_ACCEL, run_opts
+
+    cfg = ScenarioConfig.from_dict({**doc, "timing": {**doc["timing"], "integrator": "adaptive", **timing}})
+    p, keep = build_params(cfg, design_for(cfg))
+    rc, rows, out, st = run_opts(p, RUN_NO_ACCEL)
+    assert rc == N.QB_OK
+    return dict(zip(N.signal_names(), out))
+
+
 def _rel_err(a, b, key):
     if np.all(np.isnan(b[key])):  # no accelerometer (case 1): both NaN
         assert np.all(np.isnan(a[key]))
@@ -86,7 +99,9 @@ def test_no_pull_wall_torque_converges_with_the_tolerance():
     ref = _run(doc, integrator="adaptive", rtol=1e-12, atol=1e-14)[0]
     rk4 = _rel_err(_run(doc, integrator="rk4", substeps=10)[0], ref, "tau_reac_s")
     assert rk4 > 3e-3  # the issue's ~1e-2: the problem is there
-    errs = [_rel_err(_run(doc, integrator="adaptive", rtol=r, atol=r * 1e-2)[0], ref, "tau_reac_s") for r in (1e-6, 1e-8, 1e-10)]
+    # Dormand-Prince's own convergence: with the exact accelerator (sim_expo.c) the periods it
+    # takes are exact at every tolerance, so the sweep runs it disabled (QBSIM_RUN_NO_ACCEL)
+    errs = [_rel_err(_run_dp(doc, rtol=r, atol=r * 1e-2), ref, "tau_reac_s") for r in (1e-6, 1e-8, 1e-10)]
     assert errs[0] > 30 * errs[1] > 900 * errs[2], errs
     assert _rel_err(_run(doc, integrator="adaptive")[0], ref, "tau_reac_s") < 1e-6
 

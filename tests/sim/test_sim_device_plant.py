@@ -108,7 +108,8 @@ def _side(A, bt, be, enc, contact, om):
 def test_two_inertia_slave_against_the_exact_sampled_model():
     """A rigid master and a two-inertia slave (encoder on the motor), no friction, no
     contact: the logged contact angles and drive torques equal the exact sampled model's
-    to the stated tolerance (error scales with rtol: checked at two tolerances)."""
+    to the stated tolerance, at two tolerances (the exact accelerator takes every period,
+    so both are within 1e-10)."""
     slave = {"model": "two-inertia", **JOINT, "encoder_at": "motor", "accelerometer_at": "motor"}
     cfg = ScenarioConfig.from_dict(_scenario({}, slave, rtol=1e-10, atol=1e-13))
     des = design_for(cfg)
@@ -126,7 +127,10 @@ def test_two_inertia_slave_against_the_exact_sampled_model():
     assert np.max(np.abs(want[:, 1])) > 1e-3  # the slave really moves (not a trivial agreement)
     assert np.all(errs[1] < 1e-10), errs[1]
     assert np.all(errs[0] < 1e-7), errs[0]
-    assert np.max(errs[1]) < 0.1 * np.max(errs[0])  # the error follows the tolerance
+    # exact at the loose tolerance too: every period of this linear loop is taken by the exact
+    # accelerator's maps (measured 2e-12 at both tolerances; test_sim_accel.py counts them and
+    # checks Dormand-Prince alone)
+    assert np.all(errs[0] < 1e-10), errs[0]
 
 
 def test_two_inertia_both_sides_encoder_on_the_load():
