@@ -12,6 +12,7 @@
  *   sim_ode.c    the adaptive reference integrator (Dormand-Prince 5(4), events) over the
  *                plant blocks of plant.h;
  *   sim_expo.c   its exact-exponential accelerator (held linear modes, certified periods);
+ *   sim_expo_maps.c  the accelerator's maps, built at init (allowlist, Van Loan exponentials);
  *   expm.c       the matrix exponential it builds its maps with.
  * The small helpers below are static inline so that every file's hot loops inline them as
  * the single file did. */
@@ -213,6 +214,16 @@ struct qb_sim {
     int acc_on, n_log, sie_ngrid, rfob_on, pd_on;
     signed char log_sig[QB_LOG_N_SIGNALS];
 };
+
+/* a . b over n entries (sim_expo.c, sim_expo_maps.c) */
+static inline double qbsim_dot(const double *a, const double *b, int n)
+{
+    double acc = 0.0;
+    int i;
+    for (i = 0; i < n; ++i)
+        acc += a[i] * b[i];
+    return acc;
+}
 
 /* ---------------------------------------------------------------- right-hand sides ---- */
 
