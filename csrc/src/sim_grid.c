@@ -172,6 +172,17 @@ void qbsim_operator_signals(qb_sim *s, double t)
     int g, o, i, j, poly;
     s->t_period = t;
     s->grid_ok = 0;
+    if (s->adaptive) {
+        /* the adaptive integrator evaluates the signals at its own stage times (sim_ode.c)
+         * and its accelerator at its six nodes (sim_expo.c): only grid point 0 is read
+         * (the log, the reaction at t_k), so the other 20 are not filled */
+        double unused;
+        if (p->op.motion.type != QB_SIGNAL_ZERO)
+            qb_signal_eval(&s->motion, t, &s->thi[0], &s->thid[0]);
+        if (p->op.torque.type != QB_SIGNAL_ZERO)
+            qb_signal_eval(&s->torque, t, &s->tauh[0], &unused);
+        return;
+    }
     if (s->fast == QBSIM_FAST_NONE) {
         qbsim_operator_grid(s);
         return;
