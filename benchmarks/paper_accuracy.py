@@ -1,16 +1,16 @@
-"""The paper scenarios' metrics with the default integrator against the reference integrator.
+"""The paper scenarios' metrics with fixed-step RK4 and with the reference integrator.
 
 For every method of every paper scenario file (scenarios/case*.toml), the reproduce metrics
 (RMS and max of theta_e, tau_e1, tau_e2, tau_e; the input oscillation) of ``simulate()``:
 
-* with the scenario as shipped: the fixed-step RK4 integrator at its sub-step count
-  (``timing.substeps``, 10), the default;
-* with the adaptive reference integrator (``timing.integrator = "adaptive"``,
-  Dormand-Prince 5(4) with events at the wall, the no-pull force zero and the friction
-  regions) at ``--rtol`` (default 1e-8) and ``atol = rtol / 100``, and at ``--rtol-ref``
-  (default 1e-10) as the converged reference;
+* with the fixed-step RK4 integrator at 10 sub-steps (``timing.integrator = "rk4"``; the
+  paper files' integrator until 2026-12-16);
+* with the adaptive reference integrator (``timing.integrator = "adaptive"``, the files'
+  and the core's default now: Dormand-Prince 5(4) with events at the wall, the no-pull
+  force zero and the friction regions) at ``--rtol`` (default 1e-8, the files' own) and
+  ``atol = rtol / 100``, and at ``--rtol-ref`` (default 1e-10) as the converged reference;
 
-and the relative differences |default - reference| / |reference| and |adaptive -
+and the relative differences |rk4 - reference| / |reference| and |adaptive -
 reference| / |reference|, with the largest per scenario.  This is the accuracy the default
 buys (docs/sim.md, "Integrators"); it is a report, not a test: the test suite checks the
 integrators against converged references at stated tolerances
@@ -61,9 +61,9 @@ def main(argv=None) -> int:
         r = simulate(c, des)
         return _flat(metrics(r, c.timing.ts)), time.perf_counter() - t0
 
-    print(f"paper scenarios: metrics of the default integrator (RK4 x substeps) and of the adaptive one at rtol {args.rtol:g}, "
+    print(f"paper scenarios: metrics of RK4 x 10 (fixed steps) and of the adaptive integrator at rtol {args.rtol:g}, "
           f"against the adaptive one at rtol {args.rtol_ref:g} (atol = rtol / 100); relative differences")  # fmt: skip
-    print(f"{'file':22s} {'m':>2s} {'metric':18s} {'default':>13s} {'adaptive':>13s} {'reference':>13s} {'default err':>11s} {'adaptive err':>12s}")
+    print(f"{'file':22s} {'m':>2s} {'metric':18s} {'rk4 x 10':>13s} {'adaptive':>13s} {'reference':>13s} {'rk4 err':>11s} {'adaptive err':>12s}")
     worst = {}
     for fname in args.files:
         exp = load_experiment(SCENARIOS / fname)
@@ -71,7 +71,7 @@ def main(argv=None) -> int:
             cfg, des = method_config(exp, m)
             if args.duration is not None:
                 cfg = cfg.replace(**{"timing.duration": min(args.duration, cfg.timing.duration)})
-            base, _ = run(cfg, des)
+            base, _ = run(cfg, des, **{"timing.integrator": "rk4", "timing.substeps": 10})
             ada, _ = run(cfg, des, **{"timing.integrator": "adaptive", "timing.rtol": args.rtol, "timing.atol": args.rtol / 100})
             ref, t_ref = run(cfg, des, **{"timing.integrator": "adaptive", "timing.rtol": args.rtol_ref, "timing.atol": args.rtol_ref / 100})
             for k in ref:
@@ -85,7 +85,7 @@ def main(argv=None) -> int:
             print(f"{'':22s}    (reference run {t_ref:.1f} s for {cfg.timing.duration:g} s simulated)", flush=True)
     print("\nlargest relative difference from the reference, per file:")
     for fname, (e_def, where_def, e_ada, where_ada) in worst.items():
-        print(f"  {fname:22s} default {e_def:.1e} ({where_def}); adaptive at rtol {args.rtol:g}: {e_ada:.1e} ({where_ada})")
+        print(f"  {fname:22s} rk4 x 10 {e_def:.1e} ({where_def}); adaptive at rtol {args.rtol:g}: {e_ada:.1e} ({where_ada})")
     return 0
 
 

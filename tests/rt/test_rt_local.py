@@ -74,7 +74,8 @@ def test_simulated_plant_matches_offline_simulation(tmp_path, coefs, preset, env
     assert r.returncode == 0, r.stderr
     tr = np.genfromtxt(trace, delimiter=",", names=True)
     assert len(tr) == 5000 and np.all(tr["state"] == -1)
-    cfg = ScenarioConfig.from_dict({"controller": {"preset": preset}, "timing": {"duration": 1.0},
+    # the runner's simulated plant integrates with RK4 (csrc/rt/hw_sim.c), so the reference does
+    cfg = ScenarioConfig.from_dict({"controller": {"preset": preset}, "timing": {"duration": 1.0, "integrator": "rk4"},
                                     "environment": {"type": env, "position": 0.1},
                                     "accelerometer": {"noise_density_g": 0.0}})
     ref = simulate(cfg)

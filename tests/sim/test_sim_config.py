@@ -109,7 +109,7 @@ def test_direct_construction_is_validated_too():
 
 def test_defaults_and_presets():
     c = ScenarioConfig()
-    assert (c.timing.ts, c.timing.substeps, c.timing.integrator, c.timing.n_samples) == (200e-6, 10, "rk4", 50000)
+    assert (c.timing.ts, c.timing.substeps, c.timing.integrator, c.timing.n_samples) == (200e-6, 10, "adaptive", 50000)
     assert (c.actuator.delay_samples, c.actuator.lag_cutoff_hz, c.actuator.torque_limit) == (1, 1500.0, 2.23)
     assert (c.accelerometer.noise_density_g, c.accelerometer.range_g) == (110e-6, 1.7)
     assert (c.environment.stiffness, c.environment.damping) == (50.0, 0.1)
@@ -142,19 +142,23 @@ def test_simulate_rejects_a_design_at_another_sample_time(designs):
 
 
 def test_friction_too_stiff_for_the_integrator_is_rejected():
-    """tau_c / (v_c J) h beyond the RK4 stability interval makes a rotor at rest chatter."""
+    """tau_c / (v_c J) h beyond the RK4 stability interval makes a rotor at rest chatter (a
+    fixed-step check: the adaptive integrator's error control sizes its steps)."""
     import pytest
 
     from qbilateral import ParameterError
     from qbilateral.sim import ScenarioConfig
 
-    ok = {"plant": {"master": {"coulomb": 6.7e-3, "coulomb_velocity": 2e-3}}}
+    rk4 = {"timing": {"integrator": "rk4"}}
+    ok = {**rk4, "plant": {"master": {"coulomb": 6.7e-3, "coulomb_velocity": 2e-3}}}
     ScenarioConfig.from_dict(ok)
-    bad = {"plant": {"master": {"coulomb": 1.5e-2, "coulomb_velocity": 1e-3}}}
+    bad = {**rk4, "plant": {"master": {"coulomb": 1.5e-2, "coulomb_velocity": 1e-3}}}
     with pytest.raises(ParameterError, match=r"^plant.master.coulomb_velocity must be > "):
         ScenarioConfig.from_dict(bad)
     # more sub-steps make the same friction acceptable
-    ScenarioConfig.from_dict({**bad, "timing": {"substeps": 40}})
+    ScenarioConfig.from_dict({**bad, "timing": {"integrator": "rk4", "substeps": 40}})
+    # the adaptive integrator (the default) takes it as it is
+    ScenarioConfig.from_dict({**bad, "timing": {"integrator": "adaptive"}})
 
 
 def test_logged_signal_count_of_the_memory_budget_is_the_cores():

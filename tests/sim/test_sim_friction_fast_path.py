@@ -23,7 +23,9 @@ from sim_support import RUN_FORCE_GENERAL, ROOT, TANH, native, run_opts  # noqa:
 
 def run_counted(cfg, des, force_general):
     """The run (qbsim_run_opts, the general path forced or not): the logged columns (dict)
-    and the general-path sub-step counts."""
+    and the general-path sub-step counts.  The fast paths are RK4's (the core's default
+    integrator is the adaptive one), so the run is pinned to RK4."""
+    cfg = cfg.replace(**{"timing.integrator": "rk4"})
     p, keep = build_params(cfg, des)
     rc, done, out, stats = run_opts(p, RUN_FORCE_GENERAL if force_general else 0)
     assert rc == N.QB_OK and done == int(N.lib().qb_sim_n_rows(ctypes.byref(p))) and keep is not None

@@ -131,7 +131,7 @@ def test_friction_model_validation():
 def test_friction_stiffness_check_applies_to_both_models(model):
     # tau_c h / (v_c J) = 6.7e-3 * 2e-5 / (1e-4 * 5.1e-5) = 26: far outside RK4's interval
     with pytest.raises(ParameterError) as exc:
-        ScenarioConfig.from_dict({"timing": {"ts": 2e-4, "substeps": 10},
+        ScenarioConfig.from_dict({"timing": {"ts": 2e-4, "substeps": 10, "integrator": "rk4"},
                                   "plant": {"master": {"coulomb": 6.7e-3, "coulomb_velocity": 1e-4,
                                                        "friction_model": model}}})  # fmt: skip
     assert "plant.master.coulomb_velocity" in str(exc.value)

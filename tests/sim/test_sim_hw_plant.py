@@ -55,7 +55,8 @@ def test_runner_plant_matches_offline_simulation_in_contact(tmp_path):
     r = subprocess.run([str(rt_binary()), *map(str, args)], capture_output=True, text=True, timeout=60)
     assert r.returncode == 0, r.stderr
     tr = np.genfromtxt(trace, delimiter=",", names=True)
-    cfg = ScenarioConfig.from_dict({"controller": {"preset": preset}, "timing": {"duration": 1.0},
+    # the runner's simulated plant integrates with RK4 (csrc/rt/hw_sim.c), so the reference does
+    cfg = ScenarioConfig.from_dict({"controller": {"preset": preset}, "timing": {"duration": 1.0, "integrator": "rk4"},
                                     "environment": {"type": "kelvin_voigt", "position": 0.1},
                                     "accelerometer": {"noise_density_g": 0.0}})  # fmt: skip
     ref = simulate(cfg)

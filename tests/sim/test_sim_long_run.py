@@ -2,9 +2,10 @@
 finite and bounded and nothing drifts (an integrator left near-cancelled in a controller,
 or a bias integrated open-loop, would show here as a growing offset or torque).
 
-Wall time: 5 x 18e6 samples in 2 threads.  RK4 runs with 4 sub-steps here instead of the
-default 10 (h = 50 us; the sponge contact is at 240 rad/s, the lag and the accelerometer
-filter are integrated exactly, so this is still far inside RK4's accuracy), which brings
+Wall time: 5 x 18e6 samples in 2 threads.  RK4 (not the default adaptive integrator) runs
+with 4 sub-steps here instead of its default 10 (h = 50 us; the sponge contact is at
+240 rad/s, the lag and the accelerometer filter are integrated exactly, so this is still
+far inside RK4's accuracy), which brings
 the file to roughly 15-25 s on a 2-core machine; with 10 sub-steps it takes about 2.3x
 longer.  The integrator's accuracy is tested elsewhere; this file is about the loop.
 """
@@ -24,7 +25,8 @@ HOUR = 3600.0
 def hour_runs(designs):
     def cfg(preset):
         return ScenarioConfig.from_dict({
-            "timing": {"duration": HOUR, "substeps": 4, "log_every": 1013},  # ~0.2 s, not a multiple of the 2 s period
+            # ~0.2 s, not a multiple of the 2 s period; RK4 (fixed steps: a known, bounded cost)
+            "timing": {"duration": HOUR, "integrator": "rk4", "substeps": 4, "log_every": 1013},
             "controller": {"preset": preset},
             "accelerometer": {"bias_g": 0.02, "bias_drift_g": 1e-4},
             "environment": {"preset": "sponge"},

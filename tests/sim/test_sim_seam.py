@@ -74,7 +74,7 @@ def test_force_general_is_not_a_parameter():
 
 def test_internal_entry_point_forces_the_general_path(native):
     cfg, des = method_config(load_experiment(ROOT / "scenarios" / "case1_aluminium.toml"), 1)
-    cfg = cfg.replace(**{"timing.duration": 0.2})
+    cfg = cfg.replace(**{"timing.duration": 0.2, "timing.integrator": "rk4"})  # RK4's fast paths
     p, keep = build_params(cfg, des)
     total = int(p.n_samples) * int(p.substeps)
     rc, rows, out, stats = run_opts(p, 0)

@@ -285,10 +285,16 @@ def test_simulate_log_every_beyond_the_run_one_line(tmp_path):
 
 
 def test_diverged_simulation_is_exit_2_one_line(tmp_path):
-    """An unstable loop (a true inertia far below the nominal one): one line, exit 2."""
-    f = _scenario(tmp_path, "[plant.master]\ninertia = 1e-12\n")
+    """An unstable loop (a true inertia far below the nominal one): one line, exit 2.  With
+    RK4 the state diverges; the adaptive integrator (the default) refuses the step count
+    that the stiff plant (J = 1e-12) would need first: one line too."""
+    f = tmp_path / "s.toml"
+    f.write_text('[timing]\nduration = 0.1\nintegrator = "rk4"\n[plant.master]\ninertia = 1e-12\n')
     line = assert_one_line_exit_2(run_main("simulate", f, "--out", tmp_path / "out"), "diverged")
     assert "unstable" in line and not (tmp_path / "out").exists()
+    f = _scenario(tmp_path, "[plant.master]\ninertia = 1e-12\n")
+    assert_one_line_exit_2(run_main("simulate", f, "--out", tmp_path / "out"), "timing.rtol")
+    assert not (tmp_path / "out").exists()
 
 
 def test_file_system_errors_exit_2_with_the_path(monkeypatch, tmp_path):

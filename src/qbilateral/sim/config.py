@@ -66,6 +66,9 @@ ENVIRONMENT_PRESETS = {"aluminium": (1.0e4, 0.05), "sponge": (3.0, 0.015)}
 #: resolution [counts/rev] (2^53: every count an exact double; the finest real encoders
 #: have about 2^29, and 2^40 is used in tests as "no quantization").
 MAX_SUBSTEPS = 10_000
+#: Sub-steps a period of the adaptive integrator counts as in the work budget (it does not
+#: use timing.substeps): the fixed-step default's.
+ADAPTIVE_WORK_PER_SAMPLE = 10
 MAX_DELAY_SAMPLES = 100_000
 MAX_COUNTS_PER_REV = 2**53
 #: Ranges of timing.rtol and timing.atol: below 1e-13 (rtol) the local error is rounding,
@@ -227,14 +230,15 @@ class MetaConfig:
 @dataclass(frozen=True)
 class TimingConfig:
     """Controller sample time ts [s], duration [s] (rounded to whole samples), plant
-    sub-steps per sample (fixed-step integrators), integrator, the adaptive integrator's
-    relative and absolute local-error tolerances rtol [unitless], atol [state units: rad,
-    rad/s, g], and logging decimation."""
+    sub-steps per sample (fixed-step integrators), integrator (default ``"adaptive"``, the
+    reference integrator; ``"rk4"`` and ``"semi_implicit_euler"`` are the fixed-step ones),
+    the adaptive integrator's relative and absolute local-error tolerances rtol [unitless],
+    atol [state units: rad, rad/s, g], and logging decimation."""
 
     ts: float = _opt(200e-6, _q("sample_time"))
     duration: float = _opt(10.0, _q("duration"))
     substeps: int = _opt(10, _int_ge(1, MAX_SUBSTEPS))
-    integrator: str = _opt("rk4", _choice("rk4", "semi_implicit_euler", "adaptive"))
+    integrator: str = _opt("adaptive", _choice("rk4", "semi_implicit_euler", "adaptive"))
     rtol: float = _opt(1e-8, _real_in(*RTOL_RANGE))
     atol: float = _opt(1e-10, _real_in(*ATOL_RANGE))
     log_every: int = _opt(1, _int_ge(1))
@@ -253,13 +257,17 @@ class TimingConfig:
         n = self.n_samples
         if n < 1:
             raise ParameterError(f"{prefix}.duration", self.duration, f">= ts (= {self.ts:g} s)")
-        work = n * self.substeps
+        # the adaptive integrator does not use substeps: its periods count as the fixed-step
+        # default's 10 sub-steps each (its own step count per period is bounded in the core)
+        per_sample = self.substeps if self.integrator != "adaptive" else ADAPTIVE_WORK_PER_SAMPLE
+        work = n * per_sample
         if work > WORK_BUDGET_SUBSTEPS:  # refused before any allocation or run
-            most = WORK_BUDGET_SUBSTEPS * self.ts / self.substeps
+            most = WORK_BUDGET_SUBSTEPS * self.ts / per_sample
+            how = f"{self.substeps} substeps" if self.integrator != "adaptive" else "the adaptive integrator"
             raise ParameterError(
                 f"{prefix}.duration",
                 self.duration,
-                f"<= {most:.6g} s at ts = {self.ts:g} s and {self.substeps} substeps (n_samples x substeps = {work:.3g} "
+                f"<= {most:.6g} s at ts = {self.ts:g} s and {how} (n_samples x {per_sample} = {work:.3g} "
                 f"exceeds the work budget of {WORK_BUDGET_SUBSTEPS:.0e} plant sub-steps)",
             )
         if self.log_every > n:
