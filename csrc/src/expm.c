@@ -36,8 +36,8 @@ static double norm1(int n, const double *A)
     return best;
 }
 
-/* C = A B (n x n, row-major; C may not alias A or B). */
-static void matmul(int n, const double *A, const double *B, double *C)
+/* C = A B (n x n, row-major; C may not alias A or B).  Also the accelerator's (sim_internal.h). */
+void qbsim_matmul(int n, const double *A, const double *B, double *C)
 {
     int i, j, k;
     for (i = 0; i < n; ++i) {
@@ -54,8 +54,9 @@ static void matmul(int n, const double *A, const double *B, double *C)
 }
 
 /* Solve P X = Q for X (n x n each) by LU with partial pivoting; P is overwritten, X into Q.
- * Returns 0, or -1 when P is singular to working precision (a zero pivot). */
-static int solve(int n, double *P, double *Q)
+ * Returns 0, or -1 when P is singular to working precision (a zero pivot).  Also the
+ * accelerator's (sim_internal.h). */
+int qbsim_solve(int n, double *P, double *Q)
 {
     int i, j, k;
     for (k = 0; k < n; ++k) {
@@ -175,11 +176,11 @@ int qbsim_expm(int n, const double *A0, double *E)
      * with p (p - 1) <= 2m + 1, so theta_m may bound min_p alpha_p; for a non-normal A this
      * avoids the overscaling (needless squarings and their rounding) of ||A||. */
     memcpy(X, A, sizeof(double) * (size_t)nn);
-    matmul(n, X, X, A2);
-    matmul(n, A2, A2, A4);
-    matmul(n, A4, A2, A6);
-    matmul(n, A2, X, U); /* A^3 */
-    matmul(n, A4, X, V); /* A^5 */
+    qbsim_matmul(n, X, X, A2);
+    qbsim_matmul(n, A2, A2, A4);
+    qbsim_matmul(n, A4, A2, A6);
+    qbsim_matmul(n, A2, X, U); /* A^3 */
+    qbsim_matmul(n, A4, X, V); /* A^5 */
     d[1] = norm1(n, X);
     d[2] = sqrt(norm1(n, A2));
     d[3] = cbrt(norm1(n, U));
@@ -221,10 +222,10 @@ int qbsim_expm(int n, const double *A0, double *E)
             U[i] = b[13] * A6[i] + b[11] * A4[i] + b[9] * A2[i];
             V[i] = b[12] * A6[i] + b[10] * A4[i] + b[8] * A2[i];
         }
-        matmul(n, A6, U, T);
+        qbsim_matmul(n, A6, U, T);
         for (i = 0; i < nn; ++i)
             T[i] += b[7] * A6[i] + b[5] * A4[i] + b[3] * A2[i];
-        matmul(n, A6, V, U); /* U holds V's high part */
+        qbsim_matmul(n, A6, V, U); /* U holds V's high part */
         for (i = 0; i < nn; ++i)
             V[i] = U[i] + b[6] * A6[i] + b[4] * A4[i] + b[2] * A2[i];
         for (i = 0; i < n; ++i) {
@@ -250,20 +251,20 @@ int qbsim_expm(int n, const double *A0, double *E)
                 V[i] += c[q] * P[i];
             }
             if (q + 2 < m) {
-                matmul(n, P, A2, W);
+                qbsim_matmul(n, P, A2, W);
                 memcpy(P, W, sizeof(double) * (size_t)nn);
             }
         }
     }
-    matmul(n, X, T, U); /* U = A (odd part / A) */
+    qbsim_matmul(n, X, T, U); /* U = A (odd part / A) */
     for (i = 0; i < nn; ++i) {
         T[i] = V[i] - U[i]; /* denominator q_m(A) = V - U */
         E[i] = V[i] + U[i]; /* numerator   p_m(A) = V + U */
     }
-    if (solve(n, T, E) != 0)
+    if (qbsim_solve(n, T, E) != 0)
         return -1;
     for (j = 0; j < s; ++j) {
-        matmul(n, E, E, T);
+        qbsim_matmul(n, E, E, T);
         memcpy(E, T, sizeof(double) * (size_t)nn);
     }
     for (i = 0; i < n; ++i) /* undo the balancing: e^A = D e^(D^-1 A D) D^-1 */

@@ -274,7 +274,7 @@ static int event_rows(const qb_sim *s, int side, int c, int r, double a[QBSIM_EX
 static double spectral_bound(int Z, const double *M)
 {
     double B[ZMAX * ZMAX], C[ZMAX * ZMAX], logn = 0.0, nrm = 0.0;
-    int it, i, j, l;
+    int it, i, j;
     memcpy(B, M, sizeof(double) * (size_t)(Z * Z));
     for (it = 0; it <= 8; ++it) {
         nrm = 0.0;
@@ -291,13 +291,7 @@ static double spectral_bound(int Z, const double *M)
             B[i] /= nrm;
         if (it == 8)
             break;
-        for (i = 0; i < Z; ++i)
-            for (j = 0; j < Z; ++j) {
-                double acc = 0.0;
-                for (l = 0; l < Z; ++l)
-                    acc += B[i * Z + l] * B[l * Z + j];
-                C[i * Z + j] = acc;
-            }
+        qbsim_matmul(Z, B, B, C);
         memcpy(B, C, sizeof(double) * (size_t)(Z * Z));
     }
     /* after the loop: ||M^(2^8)||^(1/2^8) = exp(logn) with the renormalizations folded */
@@ -505,13 +499,7 @@ static int build_mode(qb_sim *s, int side, int c, int r, qbsim_expo_mode *md, do
                     memcpy(E1, Et, sizeof(double) * (size_t)(Z * Z));
             } else { /* the check points: e^{M t_ip} = e^{M t_(ip-1)} e^{M h} */
                 memcpy(MT, Et, sizeof(double) * (size_t)(Z * Z));
-                for (i = 0; i < Z; ++i)
-                    for (j = 0; j < Z; ++j) {
-                        double acc = 0.0;
-                        for (l = 0; l < Z; ++l)
-                            acc += MT[i * Z + l] * E1[l * Z + j];
-                        Et[i * Z + j] = acc;
-                    }
+                qbsim_matmul(Z, MT, E1, Et);
             }
             for (i = 0; i < N; ++i)
                 for (j = 0; j < P; ++j) {

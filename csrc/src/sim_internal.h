@@ -483,6 +483,11 @@ QBSIM_INTERNAL void qbsim_integrate_rk4_pwl(qb_sim *s);
  * entry or result, a singular Pade denominator).  For init-time use only (O(n^3)). */
 #define QBSIM_EXPM_MAX 24
 QBSIM_INTERNAL int qbsim_expm(int n, const double *A, double *E);
+/* expm.c: C = A B (n x n row-major, C aliasing neither) and the solution of P X = Q (n x n
+ * each; LU with partial pivoting, P overwritten, X into Q; -1 on a zero pivot), for the
+ * accelerator's maps at init. */
+QBSIM_INTERNAL void qbsim_matmul(int n, const double *A, const double *B, double *C);
+QBSIM_INTERNAL int qbsim_solve(int n, double *P, double *Q);
 /* sim_expo.c: the workspace doubles of the accelerator's maps (0 unless adaptive). */
 QBSIM_INTERNAL int64_t qbsim_expo_len(const qb_sim_params *p);
 /* sim_expo.c: build the accelerator's maps (after qbsim_adaptive_init). */
