@@ -585,7 +585,8 @@ def program() -> None:
     way while it is imported) sets CPython 3.11's "unhandled KeyboardInterrupt" flag even
     though the interrupt is handled here, and the interpreter would then end itself with
     SIGINT at exit (status -2) instead of 130.  The output sets are already removed by then,
-    so nothing is skipped that matters.
+    so nothing is skipped that matters.  ``design`` ends the same way once its output is
+    flushed (:data:`_FAST_EXIT_COMMANDS`: the interpreter's teardown cost more than the design).
 
     pyarrow (the streamed Parquet logs) allocates from the system allocator in this process
     unless ``ARROW_DEFAULT_MEMORY_POOL`` says otherwise: its default mimalloc pool keeps
@@ -603,7 +604,21 @@ def program() -> None:
             with contextlib.suppress(Exception):
                 stream.flush()
         os._exit(130)
+    if len(sys.argv) > 1 and sys.argv[1] in _FAST_EXIT_COMMANDS:
+        try:
+            sys.stdout.flush()
+            sys.stderr.flush()
+        except (OSError, ValueError):  # a closed pipe: the ordinary exit reports it
+            sys.exit(code)
+        os._exit(code)
     sys.exit(code)
+
+
+#: Commands whose whole effect is their standard output: the process ends with os._exit
+#: once it is flushed, skipping the interpreter's teardown -- freeing numpy, scipy and
+#: python-flint's modules took 80-90 ms of a 0.45 s `design --json` (measured: 0.45 s ->
+#: 0.36 s), more than the design itself.  No file, thread or child is left to finish.
+_FAST_EXIT_COMMANDS = frozenset({"design"})
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -326,3 +326,24 @@ def test_analyze_plot_prints_the_files_it_wrote(tmp_path):
     assert listed and sorted(listed) == sorted(str(out / f) for f in os.listdir(out))
     for kind in ("bilateral", "q", "poles", "margins", "nyquist", "step"):  # issue 13 item 11
         assert str(out / f"2ch-miso_{kind}.png") in listed, kind
+
+
+def test_design_exits_at_once_with_its_whole_output(tmp_path):
+    """``design`` ends by os._exit once its output is flushed (cli._FAST_EXIT_COMMANDS): the
+    JSON on stdout is complete and equal to the library's document, to a pipe and to a
+    file, and the exit status is the command's (0, or 2 with the one-line error)."""
+    import subprocess as _sp
+    import sys as _sys
+
+    from qbilateral import design as _design
+
+    want = json.loads(json.dumps(_design("2ch-mimo-divided").to_dict()))
+    cmd = [_sys.executable, "-m", "qbilateral", "design", "2ch-mimo-divided", "--json"]
+    r = _sp.run(cmd, capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0 and r.stderr == "" and json.loads(r.stdout) == want
+    out = tmp_path / "d.json"
+    with open(out, "w") as f:
+        assert _sp.run(cmd, stdout=f, timeout=60).returncode == 0
+    assert json.loads(out.read_text()) == want
+    r = _sp.run([_sys.executable, "-m", "qbilateral", "design", "4ch-dob", "--wc", "500"], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2 and r.stdout == "" and len(r.stderr.strip().splitlines()) == 1

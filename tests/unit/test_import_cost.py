@@ -54,10 +54,17 @@ def test_import_loads_no_heavy_library(statement):
 
 
 #: runs ``python -m qbilateral ARGS`` and writes sys.modules at the process's exit to a file
+#: (at the interpreter's exit, or at the os._exit with which ``design`` ends)
 CLI_PROBE = """
-import atexit, json, runpy, sys
+import atexit, json, os, runpy, sys
 out, args = sys.argv[1], sys.argv[2:]
-atexit.register(lambda: open(out, "w").write(json.dumps(sorted(sys.modules))))
+write = lambda: open(out, "w").write(json.dumps(sorted(sys.modules)))
+atexit.register(write)
+real_exit = os._exit
+def probe_exit(code):
+    write()
+    real_exit(code)
+os._exit = probe_exit
 sys.argv = ["qbilateral", *args]
 runpy.run_module("qbilateral", run_name="__main__", alter_sys=True)
 """
