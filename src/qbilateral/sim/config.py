@@ -66,11 +66,11 @@ ENVIRONMENT_PRESETS = {"aluminium": (1.0e4, 0.05), "sponge": (3.0, 0.015)}
 #: resolution [counts/rev] (2^53: every count an exact double; the finest real encoders
 #: have about 2^29, and 2^40 is used in tests as "no quantization").
 MAX_SUBSTEPS = 10_000
-#: Sub-steps a period of the adaptive integrator counts as in the work budget (it does not
-#: use timing.substeps): the fixed-step default's.
-ADAPTIVE_WORK_PER_SAMPLE = 10
 MAX_DELAY_SAMPLES = 100_000
 MAX_COUNTS_PER_REV = 2**53
+#: Sub-steps a period of the adaptive integrator counts as in the work budget (it does not
+#: use timing.substeps): the fixed-step integrators' default count.
+ADAPTIVE_WORK_PER_SAMPLE = 10
 #: Ranges of timing.rtol and timing.atol: below 1e-13 (rtol) the local error is rounding,
 #: not truncation, and the step control cannot reach it; above 1e-2 an error-controlled
 #: run is no longer a reference.  atol is in the states' units (rad, rad/s, g).
@@ -258,7 +258,7 @@ class TimingConfig:
         if n < 1:
             raise ParameterError(f"{prefix}.duration", self.duration, f">= ts (= {self.ts:g} s)")
         # the adaptive integrator does not use substeps: its periods count as the fixed-step
-        # default's 10 sub-steps each (its own step count per period is bounded in the core)
+        # integrators' default 10 sub-steps each (its steps per period are bounded in the core)
         per_sample = self.substeps if self.integrator != "adaptive" else ADAPTIVE_WORK_PER_SAMPLE
         work = n * per_sample
         if work > WORK_BUDGET_SUBSTEPS:  # refused before any allocation or run
