@@ -213,6 +213,34 @@ def test_ctrl_c_stops_the_workers_keeps_finished_chunks(tmp_path):
     assert not list((out / "points").glob(".part-*"))  # no temporary left behind
 
 
+HUNG_TERMINATE = textwrap.dedent(
+    """
+    import threading, time
+    from qbilateral.sweep import executors
+    executors.POOL_ABORT_WAIT_S = 0.5
+    ex = executors.LocalExecutor({}, 2)
+    workers = list(ex.pool._pool)
+    # Pool.terminate() runs its finalizer, and the finalizer hangs (cpython #96995):
+    # the pool's own shutdown code blocked for ever, as it did once in CI
+    ex.pool._terminate._callback = lambda *args, **kwargs: threading.Event().wait()
+    t0 = time.monotonic()
+    ex.close(abort=True)
+    print(round(time.monotonic() - t0, 1), [p.exitcode for p in workers])
+    """
+)
+
+
+def test_an_aborted_pool_whose_terminate_hangs_is_killed_and_the_process_ends():
+    env = dict(os.environ)
+    env["PYTHONPATH"] = PACKAGE_PARENT + os.pathsep + env.get("PYTHONPATH", "")
+    # the process must end by itself (a hung pool would also hang the interpreter's exit)
+    run = subprocess.run([sys.executable, "-c", HUNG_TERMINATE], capture_output=True, text=True, env=env, timeout=60)
+    assert run.returncode == 0, run.stderr
+    waited, codes = run.stdout.split(maxsplit=1)
+    assert 0.5 <= float(waited) < 5.0
+    assert codes.strip() == f"[{-signal.SIGKILL}, {-signal.SIGKILL}]"  # both workers killed
+
+
 @pytest.mark.parametrize(
     "args, words",
     [

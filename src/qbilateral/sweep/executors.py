@@ -29,6 +29,8 @@ __all__ = ["SequentialExecutor", "LocalExecutor", "DaskExecutor", "default_worke
 DASK_RETRIES = 3
 #: seconds to wait for a Dask scheduler to answer
 DASK_CONNECT_TIMEOUT_S = 10
+#: seconds an aborted local pool gets to shut down by itself before its workers are killed
+POOL_ABORT_WAIT_S = 5.0
 
 
 def default_workers() -> int:
@@ -76,11 +78,28 @@ class LocalExecutor:
         yield from self.pool.imap_unordered(functools.partial(evaluate.run_task, kind), tasks)
 
     def close(self, abort: bool = False) -> None:
-        if abort:
-            self.pool.terminate()
-        else:
+        if not abort:
             self.pool.close()
-        self.pool.join()
+            self.pool.join()
+            return
+        # Pool.terminate() can hang for ever: its task handler may block on a queue lock that
+        # a worker held when it was terminated, and terminate() then waits for that thread
+        # (cpython #96995, #78178; it hung the Ctrl-C test once in CI).  So it runs
+        # in a daemon thread, and a pool not finished within POOL_ABORT_WAIT_S has its
+        # workers killed and its threads left behind: Ctrl-C must end the sweep, and every
+        # finished chunk is already on disk.
+        import threading
+
+        stopper = threading.Thread(target=self.pool.terminate, name="qbilateral-pool-abort", daemon=True)
+        stopper.start()
+        stopper.join(POOL_ABORT_WAIT_S)
+        if stopper.is_alive():
+            workers = list(getattr(self.pool, "_pool", ()))  # the Pool's worker processes
+            for proc in workers:
+                if proc.exitcode is None:
+                    proc.kill()
+            for proc in workers:
+                proc.join(POOL_ABORT_WAIT_S)
 
 
 def local_cluster(n_workers: int, **kwargs):
