@@ -61,8 +61,11 @@ def test_one_forged_frame_per_nine_good_ones_does_not_keep_the_link_safe(procs, 
         resumed = [e for e in wd["events"] if e["event"] == "resumed"]
         assert resumed and resumed[0]["good_frames"] == 10 and resumed[0]["t_s"] < 0.5, wd
         # RUNNING from then on (a loaded machine may cause a short timeout: < 2 % SAFE; the
-        # side that ends last sees the other go away)
-        assert wd["safe_steps"] < 0.02 * d["steps"], wd
+        # side that ends last sees the other go away).  The SAFE steps before the first
+        # resume are the peer's start-up (a loaded machine starts the second process late:
+        # 685 steps once in a full suite run beside a build), not a kept-safe link
+        before = resumed[0]["t_s"] * d["steps"] / 2.5 + 1
+        assert wd["safe_steps"] - before < 0.02 * d["steps"], (wd, before)
     t = load_json(ss)["tracking"]  # samples: from 0.5 s after the last resume
     assert t["samples"] > 4000 and t["rms_error"] < 0.02 * t["rms_master"], t
 
