@@ -1,6 +1,7 @@
 """Simulated seconds per wall second of the C core, with baselines measured here.
 
-Prints, for the default integrator (RK4, 10 sub-steps, contact onset resolved inside the
+Prints, for RK4 x 10 (the fixed-step integrator, named in every configuration here: the
+default is the adaptive one; 10 sub-steps, contact onset resolved inside the
 sub-step), best of ``--repeats`` runs of ``--duration`` simulated seconds on the aluminium
 wall (Ke = 1e4 N m/rad, so the slave bounces on a hard contact):
 
@@ -63,6 +64,10 @@ PAPER = (
     ("case1_aluminium.toml", (1, 2, 3)),
     ("case2_aluminium.toml", (4, 5, 6, 7)),
 )
+#: the fixed-step integrator of the RK4 columns, named: the scenarios' and the config's
+#: default is the adaptive integrator (a benchmark of RK4 that only inherited the default
+#: measured the adaptive one twice)
+RK4 = {"timing.integrator": "rk4", "timing.substeps": 10}
 CASES = (
     ("case 1", 2**20, ("4ch-dob", "2ch-miso", "2ch-mimo")),
     ("case 2", 12000, ("2ch-miso", "2ch-mimo", "2ch-miso-divided", "2ch-mimo-divided")),
@@ -70,8 +75,9 @@ CASES = (
 
 
 def scenario(preset, counts, duration, **timing):
+    """The default scenario on the aluminium wall, on RK4 x 10 unless ``timing`` says otherwise."""
     return ScenarioConfig.from_dict({
-        "timing": {"duration": duration, **timing},
+        "timing": {"duration": duration, "integrator": "rk4", "substeps": 10, **timing},
         "controller": {"preset": preset},
         "encoder": {"counts_per_rev": counts},
         "environment": {"preset": "aluminium"},
@@ -229,8 +235,7 @@ def paper_table(title, changes, repeats, share_fmt):
         exp = load_experiment(root / fname)
         for m in methods:
             cfg, des = method_config(exp, m)
-            if changes:
-                cfg = cfg.replace(**changes)
+            cfg = cfg.replace(**{**RK4, **changes})
             pdur = cfg.timing.duration
             t_sim = best_of(lambda: simulate(cfg, des), repeats)
             t_core = best_of(core_call(cfg, des), repeats)
@@ -266,7 +271,7 @@ def adaptive_tables(repeats):
             exp = load_experiment(root / fname)
             for m in methods:
                 cfg, des = method_config(exp, m)
-                cfg_rk4 = cfg.replace(**extra) if extra else cfg
+                cfg_rk4 = cfg.replace(**{**RK4, **extra})
                 cfg = cfg.replace(**{"timing.integrator": "adaptive", **extra})
                 dur = cfg.timing.duration
                 t_rk4 = best_of(lambda: simulate(cfg_rk4, des), repeats)
@@ -319,7 +324,7 @@ def main():
         adaptive_tables(R)
         return
     designs = {}
-    print(f"RK4 x 10 sub-steps (default), aluminium wall, {dur:g} s runs, best of {R} (wall clock; shared machine)")
+    print(f"RK4 x 10 sub-steps, aluminium wall, {dur:g} s runs, best of {R} (wall clock; shared machine)")
     print(f"{'':8s} {'preset':18s} {'simulate()':>12s} {'qb_sim_run':>12s}")
     speeds = {}
     for case, counts, presets in CASES:
