@@ -626,6 +626,8 @@ void qb_sim_stats(const qb_sim *s, int64_t *stats)
     if (s->adaptive) { /* periods the exact accelerator took (sim_expo.c) */
         stats[8] = s->expo[M].n_acc;
         stats[9] = s->expo[S].n_acc;
+        stats[10] = s->expo[M].n_bound;
+        stats[11] = s->expo[S].n_bound;
     }
 }
 

@@ -256,6 +256,40 @@ static inline int hermite_clear(double g0, double m0, double g1, double m1, doub
     return hermite_min_clear(g0, m0, g1, m1, margin);
 }
 
+/* 1 when no event function of the mode can reach zero in the period: g_k(0) > W_k . |qt|
+ * for every k (the excursion bound: sim_expo_maps.c excursion_rows, with qt, q about the
+ * equilibrium of the period's constant inputs), beyond the rounding of g_k(0) and of qt.
+ * The usual period, away from the wall and from the friction's bounds, is certified by
+ * this alone: about nev (N + P) products instead of the check points' (nc + 1) 2 nf (P - 1)
+ * and their Hermite tests. */
+static int excursion_clear(const qbsim_expo_mode *md, int N, int P, int ne, const double *X, const double *q)
+{
+    const double *K = md->bw + (size_t)(QBSIM_EXPO_NEV * (N + P));
+    const double e0 = ne > 0 ? q[N + 3] : 0.0;
+    double qt[NX + 3 + QBSIM_EXPO_NODES], xs[NX];
+    int k, j;
+    for (j = 0; j < N; ++j) { /* xi = (X0 - X_ref) - K (1, u, e_0), and its rounding's scale */
+        const double kq = K[j] + (K[N + j] * q[N + 1] + K[2 * N + j] * e0);
+        qt[j] = q[j] - kq;
+        xs[j] = fabs(q[j]) + fabs(K[j]) + fabs(K[N + j] * q[N + 1]) + fabs(K[2 * N + j] * e0);
+    }
+    for (j = N; j < P; ++j)
+        qt[j] = j > N + 3 ? q[j] - e0 : q[j];
+    for (k = 0; k < md->nev; ++k) {
+        const double *row = md->bw + (size_t)(k * (N + P)), *W = row + N;
+        double g0 = md->d[k], scale = fabs(md->d[k]), b = 0.0;
+        for (j = 0; j < N; ++j) {
+            g0 += row[j] * X[j];
+            scale += fabs(row[j] * X[j]) + W[j] * xs[j];
+        }
+        for (j = 0; j < P; ++j)
+            b += W[j] * fabs(qt[j]);
+        if (!(g0 > b + 16.0 * DBL_EPSILON * scale))
+            return 0;
+    }
+    return 1;
+}
+
 int qbsim_expo_period(qb_sim *s, int side)
 {
     qbsim_expo_side *E = &s->expo[side];
@@ -307,7 +341,9 @@ int qbsim_expo_period(qb_sim *s, int side)
     for (o = 0; o < N; ++o)
         if (!(fabs(X1[o]) < HUGE_VAL))
             return 0;
-    if (md->nc > 0) {
+    if (md->nc > 0 && !(s->run_flags & QBSIM_RUN_NO_BOUND) && excursion_clear(md, N, P, E->n_e, s->ode_x[side], q)) {
+        ++E->n_bound;
+    } else if (md->nc > 0) {
         /* every functional's value and slope at the check points in one pass of
          * independent sums (rows of G: functional f's values at G + 2 f n1, its slopes at
          * G + (2 f + 1) n1), then each event function's test in one pass over the points */

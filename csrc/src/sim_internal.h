@@ -106,6 +106,8 @@ typedef struct {
     double *gz;  /* workspace, nev x {g, h g'} x Z rows over z */
     double *knorm; /* workspace, N: int_0^Ts |K_i|, K = e^{A s} b_e (x2) */
     double *a, *d; /* workspace, event k = a[3k..3k+2] . phi + d[k] */
+    double *bw;  /* workspace, per event k at bw + k (N + P): its row over X (g = d[k] + row . X)
+                  * and the excursion bound's row W over q: |g(t) - g(0)| <= W . |q| on [0, Ts] */
     int ef[2 * QBSIM_EXPO_NEV]; /* the (at most two) functionals event k reads (-1: none) */
     const double *xr; /* the maps act on X - xr (the side's xref in contact, else zero) */
 } qbsim_expo_mode;
@@ -128,6 +130,7 @@ typedef struct {
     qbsim_expo_mode mode[QBSIM_EXPO_MODES];
     int64_t n_acc;   /* periods accelerated whole (counter) */
     int64_t n_split; /* periods taken interval by interval (maps and Dormand-Prince) */
+    int64_t n_bound; /* periods of n_acc certified by the excursion bound alone (counter) */
 } qbsim_expo_side;
 
 /** The whole simulation state, struct qb_sim of sim.h (opaque there; caller-owned, large
@@ -424,11 +427,13 @@ static inline void master_period(const qb_sim_linperiod *Lm, double thm, double 
 /* Flags of the internal entry points below (not part of the parameters, so not of the ABI
  * that callers fill in): QBSIM_RUN_FORCE_GENERAL never takes the RK4 fast paths (every
  * sub-step stage by stage), for the tests that compare a fast path with the general one. */
-enum { QBSIM_RUN_FORCE_GENERAL = 1u, QBSIM_RUN_NO_ACCEL = 2u };
+enum { QBSIM_RUN_FORCE_GENERAL = 1u, QBSIM_RUN_NO_ACCEL = 2u, QBSIM_RUN_NO_BOUND = 4u };
 /* QBSIM_RUN_NO_ACCEL: the adaptive integrator never takes its exact accelerator
  * (sim_expo.c): every period by Dormand-Prince, for the tests that compare the two.
+ * QBSIM_RUN_NO_BOUND: the accelerator without its excursion bound (every period to the
+ * check points), for the tests of the bound.
  * Flags this core knows (qbsim_run_opts refuses others with QB_EINVAL). */
-#define QBSIM_RUN_KNOWN_FLAGS 3u
+#define QBSIM_RUN_KNOWN_FLAGS 7u
 /* Set by qb_sim_init_plant (sim.h, not a flag of qbsim_run_opts): the plant alone, its
  * drive commands from qb_sim_plant_step; the sampled part reads the sensors only. */
 #define QBSIM_RUN_PLANT_ONLY 0x100u

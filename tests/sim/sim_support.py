@@ -50,6 +50,9 @@ RUN_FORCE_GENERAL = 1
 #: csrc/src/sim_internal.h QBSIM_RUN_NO_ACCEL: the adaptive integrator never takes its exact
 #: accelerator (sim_expo.c): every period by Dormand-Prince.
 RUN_NO_ACCEL = 2
+#: csrc/src/sim_internal.h QBSIM_RUN_NO_BOUND: the accelerator without its excursion bound
+#: (every period to its check points).
+RUN_NO_BOUND = 4
 
 
 def run_opts(p, flags=0):

@@ -30,7 +30,7 @@ from qbilateral.experiments.scenarios import load_experiment
 from qbilateral.sim import ScenarioConfig, build_params, design_for
 from qbilateral.sim import _native as N
 
-from sim_support import RUN_NO_ACCEL, native, run_opts  # noqa: F401 (fixture)
+from sim_support import RUN_NO_ACCEL, RUN_NO_BOUND, native, run_opts  # noqa: F401 (fixture)
 
 RTOL, ATOL = 1e-10, 1e-12  # the tolerance compared at
 REF = {"rtol": 1e-12, "atol": 1e-14}  # the converged reference (Dormand-Prince alone)
@@ -95,7 +95,7 @@ def _run(doc, flags=0, **timing):
     rc, rows, out, st = run_opts(p, flags)
     assert rc == N.QB_OK, rc
     res = dict(zip(N.signal_names(), out))
-    names = ("general", "steps", "rejected", "events", "accelerated")
+    names = ("general", "steps", "rejected", "events", "accelerated", "bounded")
     return res, {k: (st[2 * j], st[2 * j + 1]) for j, k in enumerate(names)}, int(p.n_samples)
 
 
@@ -141,6 +141,29 @@ def test_accelerated_and_disabled_runs_agree_with_the_converged_reference(native
     # the damped wall is a mode at rho Ts = 50, denser than QBSIM_EXPO_NC_MAX checks)
     partly = friction == "tanh" or env == "hunt_crossley" or (model == "two-inertia" and env != "none")
     assert sum(st["steps"]) < (0.9 if partly else 0.1) * sum(st_dp["steps"])
+
+
+@pytest.mark.parametrize("model,env,friction", CASES, ids=[f"{m}-{e}-{f}" for m, e, f in CASES])
+def test_the_excursion_bound_takes_what_the_check_points_take(native, model, env, friction):
+    """The excursion bound in front of the check points (sim_expo.c excursion_clear: no event
+    function can move by more than W . |q| in the period, q about the equilibrium of the
+    period's constant inputs) certifies most periods of a side with event functions, and
+    changes nothing else: the same periods accelerated, the same events located, the same
+    result (measured over this matrix: bit for bit) as the check points alone."""
+    doc = _case(model, env, friction, CASES.index((model, env, friction)))
+    acc, st, n = _run(doc, 0, rtol=RTOL, atol=ATOL)
+    chk, st_chk, _ = _run(doc, RUN_NO_BOUND, rtol=RTOL, atol=ATOL)
+    assert st_chk["bounded"] == (0, 0)  # the flag disables it
+    assert st["accelerated"] == st_chk["accelerated"] and st["events"] == st_chk["events"], (st, st_chk)
+    for key in KEYS:
+        assert _err(acc, chk, key) <= 1e-12, key
+    has_events = (friction != "none", friction != "none" or env != "none")  # master, slave
+    for side in (0, 1):
+        assert st["bounded"][side] <= st["accelerated"][side]
+        if has_events[side]:  # measured: 57-97 % of the accelerated periods
+            assert st["bounded"][side] >= 0.5 * st["accelerated"][side], st
+        else:  # no event function: nothing to bound
+            assert st["bounded"][side] == 0, st
 
 
 def test_gravity_term_is_not_accelerated(native):
