@@ -24,9 +24,13 @@
  * written over q = (X0, 1, u_k, lag - u_k, e at the six nodes): X(Ts) = R q.
  *
  * Certification (the accelerator returns what the reference integrator would: the same
- * modes throughout).  Every event function of a mode is affine in X (wall crossing, the
- * no-pull force, |v| = v_c, the tanh saturation bound) and reads at most three linear
- * functionals of the state (contact angle and speed, the friction's velocity), whose value
+ * modes throughout).  First the excursion bound (sim_expo_bound.c): when every event
+ * function's value at t_k exceeds a bound on how far it can move in the period (rows W over
+ * q about the equilibrium of the period's constant inputs), no check point is needed; that
+ * takes most periods away from the wall and the friction's bounds.  Else the check points:
+ * every event function of a mode is affine in X (wall crossing, the no-pull force,
+ * |v| = v_c, the tanh saturation bound) and reads at most three linear functionals of the
+ * state (contact angle and speed, the friction's velocity), whose value
  * and rate at the check points t_i = i Ts / n_c are rows over q, precomputed from e^{M t_i}
  * (column-major: one pass of independent sums per period).  The period is taken whole when
  * every g_i > 0 (each oriented so that > 0 keeps the mode) and the cubic Hermite
@@ -257,7 +261,7 @@ static inline int hermite_clear(double g0, double m0, double g1, double m1, doub
 }
 
 /* 1 when no event function of the mode can reach zero in the period: g_k(0) > W_k . |qt|
- * for every k (the excursion bound: sim_expo_maps.c excursion_rows, with qt, q about the
+ * for every k (the excursion bound: sim_expo_bound.c qbsim_expo_bound_rows, with qt, q about the
  * equilibrium of the period's constant inputs), beyond the rounding of g_k(0) and of qt.
  * The usual period, away from the wall and from the friction's bounds, is certified by
  * this alone: about nev (N + P) products instead of the check points' (nc + 1) 2 nf (P - 1)

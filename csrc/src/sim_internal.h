@@ -13,6 +13,7 @@
  *                plant blocks of plant.h;
  *   sim_expo.c   its exact-exponential accelerator (held linear modes, certified periods);
  *   sim_expo_maps.c  the accelerator's maps, built at init (allowlist, Van Loan exponentials);
+ *   sim_expo_bound.c the rows of its excursion bound (the period's first test);
  *   expm.c       the matrix exponential it builds its maps with.
  * The small helpers below are static inline so that every file's hot loops inline them as
  * the single file did. */
@@ -497,6 +498,11 @@ QBSIM_INTERNAL int qbsim_solve(int n, double *P, double *Q);
 QBSIM_INTERNAL int64_t qbsim_expo_len(const qb_sim_params *p);
 /* sim_expo.c: build the accelerator's maps (after qbsim_adaptive_init). */
 QBSIM_INTERNAL void qbsim_expo_init(qb_sim *s);
+/* sim_expo_bound.c: the excursion bound's rows of mode md (its nev event functions
+ * g_k = d_k + cg[k] . X) from its Van Loan matrix M (Z = P rows), z0 = Tq q, at build: 0, or
+ * -1 (not finite). */
+QBSIM_INTERNAL int qbsim_expo_bound_rows(qbsim_expo_mode *md, int N, int P, int ne, double T, const double *M,
+                                         const double *Tq, double cg[QBSIM_EXPO_NEV][QB_PLANT_MAX_STATES + 1]);
 /* sim_expo.c: side `side` over the period [t_k, t_k + Ts] by the exact maps, when its held
  * modes at t_k are linear (and the operator input is a polynomial within the tolerance):
  * whole when no event function can change sign in it, else interval by interval with
