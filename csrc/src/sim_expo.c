@@ -84,6 +84,8 @@
 #define NX (QB_PLANT_MAX_STATES + 1)
 #define ZMAX (NX + 3 + QBSIM_EXPO_NODES)
 enum { MODE_CONTACT = 0, MODE_CLAMP = 1, MODE_REGION = 2 };
+/* a node from the period's polynomial e(v) (sim_grid.c press_poly): one coefficient per node */
+typedef char qbsim_nodes_are_poly_len[QBSIM_EXPO_NODES == QB_SIM_POLY_LEN ? 1 : -1];
 
 /* ------------------------------------------------------------ per period ---- */
 
@@ -312,7 +314,10 @@ int qbsim_expo_period(qb_sim *s, int side)
     q[N + 1] = s->act[side].u;
     q[N + 2] = s->act[side].lag - s->act[side].u;
     if (E->n_e > 0) {
-        if (E->on_grid && s->grid_ok) { /* the nodes are grid points (the usual case) */
+        if (s->poly_ok) { /* the period's input as its polynomial (a press segment, sim_grid.c) */
+            for (k = 0; k < QBSIM_EXPO_NODES; ++k)
+                q[N + 3 + k] = qbsim_dot(E->vpow[k], s->op_e, QB_SIM_POLY_LEN);
+        } else if (E->on_grid && s->grid_ok) { /* the nodes are grid points */
             const double kh = s->p->op.stiffness, kd = s->p->op.damping * s->p->op.damping_intended;
             for (k = 0; k < QBSIM_EXPO_NODES; ++k) {
                 const int j = E->node_j[k];

@@ -175,8 +175,17 @@ void qbsim_operator_signals(qb_sim *s, double t)
     if (s->adaptive) {
         /* the adaptive integrator evaluates the signals at its own stage times (sim_ode.c)
          * and its accelerator at its six nodes (sim_expo.c): only grid point 0 is read
-         * (the log, the reaction at t_k), so the other 20 are not filled */
+         * (the log, the reaction at t_k), so the other 20 are not filled.  A press segment
+         * over the whole period is its polynomial e(v) (op_e, poly_ok), from which the
+         * accelerator forms its nodes; grid point 0 is then press_poly's, bit for bit
+         * qb_signal_eval's */
         double unused;
+        s->poly_ok = 0;
+        if (p->op.motion.type == QB_SIGNAL_PRESS && p->op.torque.type == QB_SIGNAL_ZERO &&
+            press_poly(s, t, kh, s->op_e, &s->thi[0], &s->thid[0]) != 0) {
+            s->poly_ok = 1;
+            return;
+        }
         if (p->op.motion.type != QB_SIGNAL_ZERO)
             qb_signal_eval(&s->motion, t, &s->thi[0], &s->thid[0]);
         if (p->op.torque.type != QB_SIGNAL_ZERO)
