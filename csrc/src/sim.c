@@ -500,9 +500,10 @@ void qb_sim_log(qb_sim *s, double *out, int64_t row, int64_t n_rows)
     if (m & torque_bits) {
         for (i = 0; i < 2; ++i)
             tau_a[i] = applied(&s->act[i], s->decay, 0);
-        /* true reaction torques at t_k+ (with the torque that now acts) */
-        F = qb_operator_torque(&p->op, s->th[M], s->om[M], s->thi[0], s->thid[0], s->tauh[0]);
-        thdd_m = rotor_num(s, M, tau_a[M], -F, s->om[M]) * s->inv_J[M];
+        if (!s->adaptive) { /* true reaction torques at t_k+ (with the torque that now acts) */
+            F = qb_operator_torque(&p->op, s->th[M], s->om[M], s->thi[0], s->thid[0], s->tauh[0]);
+            thdd_m = rotor_num(s, M, tau_a[M], -F, s->om[M]) * s->inv_J[M];
+        } /* (the adaptive path's are its blocks' outputs, below) */
     }
     contact = s->th[S] > s->wall;
     {

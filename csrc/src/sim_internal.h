@@ -204,6 +204,7 @@ struct qb_sim {
     qb_plant plant[2];
     double ode_x[2][QB_PLANT_MAX_STATES + 1];
     double ode_h[2];
+    double join_abs; /* the master input's next join after t_k [s] (sim_ode.c master_join_inside) */
     int ode_mode[2][3];
     int64_t n_ode[2][3];
     /* sim_expo.c: the exact accelerator of the adaptive integrator, per side; its maps in

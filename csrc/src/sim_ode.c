@@ -269,12 +269,17 @@ static void flip(const qb_sim *s, int side, int *mode, int m, int nv, const doub
  * rounding (a logger's t += Ts drifts by 5.5e-10 Ts in 6500 samples, where k Ts does not),
  * so a join that rounding puts just after t_k is skipped here rather than taken as a
  * step of a few ulps. */
-static double kink_after(const qb_signal *g, double tk, double t, double eps)
+static double kink_at(const qb_signal *g, double tk, double t, double eps)
 {
     double tj = qb_signal_next_kink(g, tk + t);
     while (tj - tk <= t + eps) /* at most a few: t_j strictly increase */
         tj = qb_signal_next_kink(g, tj);
-    return tj - tk;
+    return tj; /* absolute */
+}
+
+static double kink_after(const qb_signal *g, double tk, double t, double eps)
+{
+    return kink_at(g, tk, t, eps) - tk;
 }
 
 /* The master's next input join after t (from t_k), or HUGE_VAL when the period has no
@@ -457,12 +462,32 @@ int qbsim_ode_span(qb_sim *s, int side, double *X, double t0, double t1)
 }
 
 /* One side over the period [t_k, t_k + Ts]: 0, or -1 when the step budget ran out. */
+/* 1 when the master's input has a join inside this period (next_join(s, M, 0, Ts) <
+ * HUGE_VAL), from the next join after t_k remembered across periods: it is looked up again
+ * only once t_k has passed it (joins are a few per press cycle; the lookup costs two
+ * phase reductions and segment searches per signal).  The same decision as next_join's:
+ * the remembered join is the first one after t_k + eps as long as it lies beyond that. */
+static int master_join_inside(qb_sim *s)
+{
+    const qb_operator_params *op = &s->p->op;
+    const double T = s->p->ts, tk = (double)s->k * T, eps = 1e-9 * T;
+    if (!(s->join_abs - tk > eps)) {
+        double tj = HUGE_VAL;
+        if (op->motion.type != QB_SIGNAL_ZERO && (op->stiffness != 0.0 || op->damping != 0.0))
+            tj = fmin(tj, kink_at(&s->motion, tk, 0.0, eps));
+        if (op->torque.type != QB_SIGNAL_ZERO)
+            tj = fmin(tj, kink_at(&s->torque, tk, 0.0, eps));
+        s->join_abs = tj;
+    }
+    return s->join_abs - tk < T - eps;
+}
+
 static int side_period(qb_sim *s, int side)
 {
     /* the exact accelerator (sim_expo.c): the period by its maps where the held modes are
      * linear and certified to hold, Dormand-Prince only over the check intervals where they
      * are not; it needs the operator input smooth over the period (no join) */
-    if (next_join(s, side, 0.0, s->p->ts) == HUGE_VAL) {
+    if (side == S || !master_join_inside(s)) {
         const int r = qbsim_expo_period(s, side);
         if (r != 0)
             return r > 0 ? 0 : -1;
@@ -486,6 +511,7 @@ int qbsim_integrate_adaptive(qb_sim *s)
 void qbsim_adaptive_init(qb_sim *s)
 {
     int side;
+    s->join_abs = -HUGE_VAL; /* none looked up yet */
     for (side = 0; side < 2; ++side) {
         const qb_plant *b = &s->plant[side];
         int nat[N_MODES];
@@ -513,13 +539,21 @@ double qbsim_adaptive_reaction(qb_sim *s, int side)
 {
     const qb_plant *b = &s->plant[side];
     const double *x = s->ode_x[side];
-    int mode[N_MODES] = {0, 0, QB_PLANT_REGION_FREE};
     double tau_net;
     if (side == S) { /* the environment's torque on the slave, the clamp included */
         const double thc = qb_plant_output(b, x, QB_PLANT_OUT_TH_CONTACT, 0.0, 0.0);
         return thc > s->wall ? qb_env_torque(&s->p->env, thc, qb_plant_output(b, x, QB_PLANT_OUT_OM_CONTACT, 0.0, 0.0))
                              : 0.0;
     }
+    /* tau_reac_m = -F + Jh th'' = -tau_ext: ext_torque's at t_k, with the operator's signals
+     * of grid point 0 (sample() evaluated them at t_k = k Ts, as ext_torque would) */
     tau_net = qb_actuator_output(&s->act[side], s->decay[0]) - qb_plant_friction(b, x, QB_PLANT_REGION_FREE);
-    return -ext_torque(s, side, mode, 0.0, x, tau_net); /* tau_reac_m = -F + Jh th'' = -tau_ext */
+    {
+        const qb_operator_params *op = &s->p->op;
+        const double thc = qb_plant_output(b, x, QB_PLANT_OUT_TH_CONTACT, 0.0, 0.0);
+        const double omc = qb_plant_output(b, x, QB_PLANT_OUT_OM_CONTACT, 0.0, 0.0);
+        const int mo = op->motion.type != QB_SIGNAL_ZERO, to = op->torque.type != QB_SIGNAL_ZERO;
+        const double F = qb_operator_torque(op, thc, omc, mo ? s->thi[0] : 0.0, mo ? s->thid[0] : 0.0, to ? s->tauh[0] : 0.0);
+        return -qb_plant_contact_torque(b, x, tau_net, F);
+    }
 }
