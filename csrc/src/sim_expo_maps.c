@@ -492,7 +492,10 @@ static int build_mode(qb_sim *s, int side, int c, int r, qbsim_expo_mode *md, do
             const double t = T * (double)ip / (double)npts;
             double Zq[NX * ZMAX]; /* rows 0..N-1 of e^{M t} Tq: X(t) over q */
             double Dq[NX * ZMAX]; /* rows 0..N-1 of M e^{M t} Tq: X'(t) over q */
-            if (ip == 0 || ip == 1 || ip == npts) { /* the end map directly (its accuracy) */
+            if (ip == 1 && npts == nc) { /* e^{M Ts / nc}: the interval map, just made */
+                memcpy(Et, md->eh, sizeof(double) * (size_t)(Z * Z));
+                memcpy(E1, Et, sizeof(double) * (size_t)(Z * Z));
+            } else if (ip == 0 || ip == 1 || ip == npts) { /* the end map directly (its accuracy) */
                 for (i = 0; i < Z * Z; ++i)
                     MT[i] = M[i] * t;
                 if (qbsim_expm(Z, MT, Et) != 0)
