@@ -8,8 +8,9 @@
  * with `timing.substeps` steps per period: its fast paths, the split at wall contact, the
  * accelerometer filter's exact update), so that there is no second copy of the physics
  * here: this file maps the settings to qb_sim_params and the hardware ABI to the plant
- * calls.  Driven with the commands an offline run computes, it reads that run's sensors bit
- * for bit.  Both sides are integrated; only the sides in cfg->sides are read and
+ * calls.  Driven with the commands an offline run computes (timing.integrator = "rk4"), it
+ * reads that run's sensors bit for bit.  RK4, not the simulator's default adaptive
+ * integrator: in a real-time loop the stand-in needs the same bounded work every period.  Both sides are integrated; only the sides in cfg->sides are read and
  * commanded (the other side's drive gets 0 N m and its readings are 0).
  *
  * Settings: "key=value" items separated by commas or blanks, keys as in the scenario
