@@ -461,7 +461,6 @@ int qbsim_ode_span(qb_sim *s, int side, double *X, double t0, double t1)
     return dp_span(s, side, X, t0, t1);
 }
 
-/* One side over the period [t_k, t_k + Ts]: 0, or -1 when the step budget ran out. */
 /* 1 when the master's input has a join inside this period (next_join(s, M, 0, Ts) <
  * HUGE_VAL), from the next join after t_k remembered across periods: it is looked up again
  * only once t_k has passed it (joins are a few per press cycle; the lookup costs two
@@ -482,6 +481,7 @@ static int master_join_inside(qb_sim *s)
     return s->join_abs - tk < T - eps;
 }
 
+/* One side over the period [t_k, t_k + Ts]: 0, or -1 when the step budget ran out. */
 static int side_period(qb_sim *s, int side)
 {
     /* the exact accelerator (sim_expo.c): the period by its maps where the held modes are

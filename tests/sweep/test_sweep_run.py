@@ -215,30 +215,43 @@ def test_ctrl_c_stops_the_workers_keeps_finished_chunks(tmp_path):
 
 HUNG_TERMINATE = textwrap.dedent(
     """
-    import threading, time
+    import multiprocessing.pool, sys, threading, time
     from qbilateral.sweep import executors
     executors.POOL_ABORT_WAIT_S = 0.5
     ex = executors.LocalExecutor({}, 2)
     workers = list(ex.pool._pool)
-    # Pool.terminate() runs its finalizer, and the finalizer hangs (cpython #96995):
-    # the pool's own shutdown code blocked for ever, as it did once in CI
-    ex.pool._terminate._callback = lambda *args, **kwargs: threading.Event().wait()
+    busy = [ex.pool.apply_async(time.sleep, (60,)) for _ in workers]  # both workers in a chunk
+    time.sleep(0.5)
+    hang = lambda *args, **kwargs: threading.Event().wait()
+    # where Pool.terminate()'s finalizer blocks for ever (cpython #96995, #78178): joining
+    # its task handler, which waits on a queue lock a terminated worker held (after the
+    # workers were told to stop), or taking the task queue's read lock an idle worker holds
+    # (before they were)
+    if sys.argv[1] == "task_handler":
+        ex.pool._task_handler.join = hang
+    else:
+        multiprocessing.pool.Pool._help_stuff_finish = staticmethod(hang)
     t0 = time.monotonic()
     ex.close(abort=True)
-    print(round(time.monotonic() - t0, 1), [p.exitcode for p in workers])
+    print(round(time.monotonic() - t0, 1), ",".join(str(p.exitcode) for p in workers))
     """
 )
 
 
-def test_an_aborted_pool_whose_terminate_hangs_is_killed_and_the_process_ends():
+@pytest.mark.parametrize("where", ["task_handler", "inqueue_lock"])
+def test_an_aborted_pool_whose_terminate_hangs_ends_and_the_process_ends(where):
     env = dict(os.environ)
     env["PYTHONPATH"] = PACKAGE_PARENT + os.pathsep + env.get("PYTHONPATH", "")
-    # the process must end by itself (a hung pool would also hang the interpreter's exit)
-    run = subprocess.run([sys.executable, "-c", HUNG_TERMINATE], capture_output=True, text=True, env=env, timeout=60)
+    # the process must end by itself (a pool left running would also hang the exit)
+    run = subprocess.run([sys.executable, "-c", HUNG_TERMINATE, where], capture_output=True, text=True, env=env, timeout=60)
     assert run.returncode == 0, run.stderr
-    waited, codes = run.stdout.split(maxsplit=1)
-    assert 0.5 <= float(waited) < 5.0
-    assert codes.strip() == f"[{-signal.SIGKILL}, {-signal.SIGKILL}]"  # both workers killed
+    waited, codes = run.stdout.split()
+    assert 0.5 <= float(waited) < 5.0  # the wait, then on
+    codes = codes.split(",")
+    if where == "task_handler":  # the pool had terminated its busy workers before it hung
+        assert codes == [str(-signal.SIGTERM)] * 2, codes
+    else:  # still in their chunks when the pool hung: killed here
+        assert codes == [str(-signal.SIGKILL)] * 2, codes
 
 
 @pytest.mark.parametrize(
