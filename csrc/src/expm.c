@@ -70,14 +70,7 @@ int qbsim_solve(int n, double *P, double *Q)
         if (!(big > 0.0))
             return -1;
         if (piv != k)
-            for (j = 0; j < n; ++j) {
-                double t = P[k * n + j];
-                P[k * n + j] = P[piv * n + j];
-                P[piv * n + j] = t;
-                t = Q[k * n + j];
-                Q[k * n + j] = Q[piv * n + j];
-                Q[piv * n + j] = t;
-            }
+            qbsim_swap_rows(P, Q, n, k, piv);
         for (i = k + 1; i < n; ++i) {
             const double l = P[i * n + k] / P[k * n + k];
             if (l == 0.0)

@@ -318,14 +318,7 @@ static int vandermonde_inverse(const double *v, double Vinv[QBSIM_EXPO_NODES][QB
                 piv = j;
         if (!(fabs(A[piv * K + i]) > 0.0))
             return -1;
-        for (c = 0; c < K; ++c) {
-            double t = A[i * K + c];
-            A[i * K + c] = A[piv * K + c];
-            A[piv * K + c] = t;
-            t = I[i * K + c];
-            I[i * K + c] = I[piv * K + c];
-            I[piv * K + c] = t;
-        }
+        qbsim_swap_rows(A, I, K, i, piv);
         for (j = 0; j < K; ++j) {
             const double l = A[j * K + i] / A[i * K + i];
             if (j == i || l == 0.0)

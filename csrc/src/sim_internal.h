@@ -221,6 +221,21 @@ struct qb_sim {
     signed char log_sig[QB_LOG_N_SIGNALS];
 };
 
+/* Swap rows r and p of two n-column row-major matrices A, B (the row exchange of a pivoted
+ * elimination on [A | B]: expm.c's LU solve, sim_expo_maps.c's Gauss-Jordan inverse). */
+static inline void qbsim_swap_rows(double *A, double *B, int n, int r, int p)
+{
+    int j;
+    for (j = 0; j < n; ++j) {
+        double t = A[r * n + j];
+        A[r * n + j] = A[p * n + j];
+        A[p * n + j] = t;
+        t = B[r * n + j];
+        B[r * n + j] = B[p * n + j];
+        B[p * n + j] = t;
+    }
+}
+
 /* a . b over n entries (sim_expo.c, sim_expo_maps.c) */
 static inline double qbsim_dot(const double *a, const double *b, int n)
 {
