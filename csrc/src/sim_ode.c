@@ -70,15 +70,21 @@ static double clamp_g(const qb_env_params *e, double th, double om)
     return e->stiffness * (th - e->position) + e->damping * om;
 }
 
+/* The master's tau_ext from the operator's signals th_int [rad], th_int' [rad/s], tau_h [N m]. */
+static double operator_ext(const qb_sim *s, const double *x, double tau_net, double thi, double thid, double tauh)
+{
+    const qb_plant *b = &s->plant[M];
+    const double thc = qb_plant_output(b, x, QB_PLANT_OUT_TH_CONTACT, 0.0, 0.0);
+    const double omc = qb_plant_output(b, x, QB_PLANT_OUT_OM_CONTACT, 0.0, 0.0);
+    return qb_plant_contact_torque(b, x, tau_net, qb_operator_torque(&s->p->op, thc, omc, thi, thid, tauh));
+}
+
 /* tau_ext of side `side` at time t (from t_k) with the modes held, given tau_net. */
 static double ext_torque(qb_sim *s, int side, const int *mode, double t, const double *x, double tau_net)
 {
     const qb_plant *b = &s->plant[side];
-    double thc, omc;
     if (side == S && (!mode[MODE_CONTACT] || mode[MODE_CLAMP])) /* off the wall, or clamped */
         return 0.0;
-    thc = qb_plant_output(b, x, QB_PLANT_OUT_TH_CONTACT, 0.0, 0.0);
-    omc = qb_plant_output(b, x, QB_PLANT_OUT_OM_CONTACT, 0.0, 0.0);
     if (side == M) {
         const double tk = (double)s->k * s->p->ts;
         double thi = 0.0, thid = 0.0, tauh = 0.0, unused;
@@ -86,10 +92,10 @@ static double ext_torque(qb_sim *s, int side, const int *mode, double t, const d
             qb_signal_eval(&s->motion, tk + t, &thi, &thid);
         if (s->p->op.torque.type != QB_SIGNAL_ZERO)
             qb_signal_eval(&s->torque, tk + t, &tauh, &unused);
-        return qb_plant_contact_torque(b, x, tau_net,
-                                       qb_operator_torque(&s->p->op, thc, omc, thi, thid, tauh));
+        return operator_ext(s, x, tau_net, thi, thid, tauh);
     }
-    return -env_force(&s->p->env, thc, omc);
+    return -env_force(&s->p->env, qb_plant_output(b, x, QB_PLANT_OUT_TH_CONTACT, 0.0, 0.0),
+                      qb_plant_output(b, x, QB_PLANT_OUT_OM_CONTACT, 0.0, 0.0));
 }
 
 /* d/dt [x, a_f] of one side at time t (from t_k), modes held. */
@@ -264,7 +270,7 @@ static void flip(const qb_sim *s, int side, int *mode, int m, int nv, const doub
     }
 }
 
-/* The first non-smooth point of signal g more than eps after t (both from t_k).  A CSV
+/* The first non-smooth point of signal g more than eps after t_k + t [s, absolute].  A CSV
  * logged at the sample rate has its kinks on the sample instants only up to its own
  * rounding (a logger's t += Ts drifts by 5.5e-10 Ts in 6500 samples, where k Ts does not),
  * so a join that rounding puts just after t_k is skipped here rather than taken as a
@@ -277,27 +283,31 @@ static double kink_at(const qb_signal *g, double tk, double t, double eps)
     return tj; /* absolute */
 }
 
-static double kink_after(const qb_signal *g, double tk, double t, double eps)
+/* The master's first input join after t_k + t + eps, absolute (HUGE_VAL: none): the first
+ * non-smooth point of the signals that reach the operator's torque (the motion only
+ * through Kh, Dh). */
+static double join_at(const qb_sim *s, double tk, double t, double eps)
 {
-    return kink_at(g, tk, t, eps) - tk;
+    const qb_operator_params *op = &s->p->op;
+    double tj = HUGE_VAL;
+    if (op->motion.type != QB_SIGNAL_ZERO && (op->stiffness != 0.0 || op->damping != 0.0))
+        tj = fmin(tj, kink_at(&s->motion, tk, t, eps));
+    if (op->torque.type != QB_SIGNAL_ZERO)
+        tj = fmin(tj, kink_at(&s->torque, tk, t, eps));
+    return tj;
 }
 
 /* The master's next input join after t (from t_k), or HUGE_VAL when the period has no
- * further one: the first non-smooth point of the signals that reach the operator's torque
- * (the motion only through Kh, Dh).  A join within 1e-9 T of t or of T is taken as passed
- * or as the sample instant (moving a kink by 1e-9 T changes the solution by about
- * (1e-9 T)^2 times the slope's jump: below rounding). */
+ * further one.  A join within 1e-9 T of t or of T is taken as passed or as the sample
+ * instant (moving a kink by 1e-9 T changes the solution by about (1e-9 T)^2 times the
+ * slope's jump: below rounding). */
 static double next_join(qb_sim *s, int side, double t, double T)
 {
-    const qb_operator_params *op = &s->p->op;
     const double tk = (double)s->k * s->p->ts, eps = 1e-9 * T;
-    double tj = HUGE_VAL;
+    double tj;
     if (side != M)
-        return tj;
-    if (op->motion.type != QB_SIGNAL_ZERO && (op->stiffness != 0.0 || op->damping != 0.0))
-        tj = fmin(tj, kink_after(&s->motion, tk, t, eps));
-    if (op->torque.type != QB_SIGNAL_ZERO)
-        tj = fmin(tj, kink_after(&s->torque, tk, t, eps));
+        return HUGE_VAL;
+    tj = join_at(s, tk, t, eps) - tk;
     return tj < T - eps ? tj : HUGE_VAL;
 }
 
@@ -468,16 +478,9 @@ int qbsim_ode_span(qb_sim *s, int side, double *X, double t0, double t1)
  * the remembered join is the first one after t_k + eps as long as it lies beyond that. */
 static int master_join_inside(qb_sim *s)
 {
-    const qb_operator_params *op = &s->p->op;
     const double T = s->p->ts, tk = (double)s->k * T, eps = 1e-9 * T;
-    if (!(s->join_abs - tk > eps)) {
-        double tj = HUGE_VAL;
-        if (op->motion.type != QB_SIGNAL_ZERO && (op->stiffness != 0.0 || op->damping != 0.0))
-            tj = fmin(tj, kink_at(&s->motion, tk, 0.0, eps));
-        if (op->torque.type != QB_SIGNAL_ZERO)
-            tj = fmin(tj, kink_at(&s->torque, tk, 0.0, eps));
-        s->join_abs = tj;
-    }
+    if (!(s->join_abs - tk > eps))
+        s->join_abs = join_at(s, tk, 0.0, eps);
     return s->join_abs - tk < T - eps;
 }
 
@@ -549,11 +552,7 @@ double qbsim_adaptive_reaction(qb_sim *s, int side)
      * of grid point 0 (sample() evaluated them at t_k = k Ts, as ext_torque would) */
     tau_net = qb_actuator_output(&s->act[side], s->decay[0]) - qb_plant_friction(b, x, QB_PLANT_REGION_FREE);
     {
-        const qb_operator_params *op = &s->p->op;
-        const double thc = qb_plant_output(b, x, QB_PLANT_OUT_TH_CONTACT, 0.0, 0.0);
-        const double omc = qb_plant_output(b, x, QB_PLANT_OUT_OM_CONTACT, 0.0, 0.0);
-        const int mo = op->motion.type != QB_SIGNAL_ZERO, to = op->torque.type != QB_SIGNAL_ZERO;
-        const double F = qb_operator_torque(op, thc, omc, mo ? s->thi[0] : 0.0, mo ? s->thid[0] : 0.0, to ? s->tauh[0] : 0.0);
-        return -qb_plant_contact_torque(b, x, tau_net, F);
+        const int mo = s->p->op.motion.type != QB_SIGNAL_ZERO, to = s->p->op.torque.type != QB_SIGNAL_ZERO;
+        return -operator_ext(s, x, tau_net, mo ? s->thi[0] : 0.0, mo ? s->thid[0] : 0.0, to ? s->tauh[0] : 0.0);
     }
 }
