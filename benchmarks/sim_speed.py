@@ -75,13 +75,13 @@ CASES = (
 
 
 def scenario(preset, counts, duration, **timing):
-    """The default scenario on the aluminium wall, on RK4 x 10 unless ``timing`` says otherwise."""
+    """The default scenario on the aluminium wall, on RK4 x 10."""
     return ScenarioConfig.from_dict({
-        "timing": {"duration": duration, "integrator": "rk4", "substeps": 10, **timing},
+        "timing": {"duration": duration, **timing},
         "controller": {"preset": preset},
         "encoder": {"counts_per_rev": counts},
         "environment": {"preset": "aluminium"},
-    })  # fmt: skip
+    }).replace(**RK4)  # fmt: skip
 
 
 def best_of(fn, repeats):
