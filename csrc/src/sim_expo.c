@@ -52,9 +52,11 @@
  *
  * A period that fails the test goes interval by interval on the side's common grid (the
  * finest n_c of its modes): an interval by its mode's map e^{M h} on z = [X, w] where the
- * same test holds on it, else by Dormand-Prince over that interval alone (which locates
- * the event and flips the mode); the inputs w go on exactly either way.  So an event costs
- * Dormand-Prince steps over one check interval, not over the period.
+ * same test holds on it; an interval that fails it by its QBSIM_EXPO_NSUB sub-intervals
+ * the same way (e^{M h / NSUB}), and only a sub-interval that fails that by Dormand-Prince
+ * (which locates the event and flips the mode); the inputs w go on exactly either way.  So
+ * an event costs Dormand-Prince steps over one sub-interval, not over the period
+ * (by_intervals).
  *
  * Rounding.  In contact the maps act on X - X_ref, X_ref = the plant at rest with its
  * contact point on the wall (xref_init): the wall force then comes from the penetration
@@ -125,23 +127,23 @@ static void gemv_cols(const double *A, const double *x, int nr, int nc, double *
         y[r + 2] = y2;
         y[r + 3] = y3;
     }
-    if (r < nr) { /* the last 1-3 rows in one pass */
-        const int left = nr - r;
-        double y0 = 0.0, y1 = 0.0, y2 = 0.0;
+    if (r + 2 <= nr) { /* two rows */
+        double y0 = 0.0, y1 = 0.0;
         const double *a = A + r;
         for (j = 0; j < nc; ++j, a += nr) {
-            const double xj = x[j];
-            y0 += a[0] * xj;
-            if (left > 1)
-                y1 += a[1] * xj;
-            if (left > 2)
-                y2 += a[2] * xj;
+            y0 += a[0] * x[j];
+            y1 += a[1] * x[j];
         }
         y[r] = y0;
-        if (left > 1)
-            y[r + 1] = y1;
-        if (left > 2)
-            y[r + 2] = y2;
+        y[r + 1] = y1;
+        r += 2;
+    }
+    if (r < nr) { /* the last row */
+        double y0 = 0.0;
+        const double *a = A + r;
+        for (j = 0; j < nc; ++j, a += nr)
+            y0 += a[0] * x[j];
+        y[r] = y0;
     }
 }
 
@@ -196,60 +198,116 @@ static int mode_slot(const qb_sim *s, int side, const double *X)
     return 3 * c + r;
 }
 
+/* One interval of the side's check grid (sub = 0: h = Ts / nc) or of an interval's
+ * sub-grid (sub = 1: h / QBSIM_EXPO_NSUB) from z = [X (absolute), w] by its mode's map,
+ * where the mode is linear and certified over it (each event function's Hermite test, as
+ * the period's): 1 (z advanced), else 0 (z unchanged), and then *inside = 1 when z is in a
+ * linear mode's region (every g > 0 there: the event, if any, lies ahead), 0 when not (a
+ * non-linear mode, or tanh off its saturation: Dormand-Prince's ground). */
+static int map_interval(qb_sim *s, int side, double *z, int sub, int *inside)
+{
+    const qbsim_expo_side *E = &s->expo[side];
+    const int N = E->N, Z = E->P;
+    const qbsim_expo_mode *md = &E->mode[mode_slot(s, side, z)];
+    const double *map = sub ? md->es : md->eh, sl = sub ? 1.0 / QBSIM_EXPO_NSUB : 1.0; /* (exact) */
+    double zs[ZMAX], z1[ZMAX]; /* the mode's coordinates: X - X_ref */
+    int o, k, ok = md->ok;
+    *inside = ok;
+    if (!ok)
+        return 0;
+    memcpy(zs, z, sizeof(double) * (size_t)Z);
+    for (o = 0; o < N; ++o)
+        zs[o] -= md->xr[o];
+    gemv_cols(map, zs, Z, Z, z1);
+    for (k = 0; k < md->nev && ok; ++k) { /* the slope rows are h g' of the check interval */
+        const double *rg = md->gz + 2 * k * Z, *rd = rg + Z;
+        const double g0 = qbsim_dot(rg, zs, Z), m0 = sl * qbsim_dot(rd, zs, Z);
+        const double g1 = qbsim_dot(rg, z1, Z), m1 = sl * qbsim_dot(rd, z1, Z);
+        *inside &= g0 > 0.0;
+        ok = g0 > 0.0 && g1 > 0.0 &&
+             hermite_clear(g0, m0, g1, m1, QBSIM_EXPO_MARGIN * (fabs(g0) + fabs(g1) + fabs(m0) + fabs(m1)));
+    }
+    for (o = 0; o < N && ok; ++o)
+        ok = fabs(z1[o]) < HUGE_VAL;
+    if (!ok)
+        return 0;
+    for (o = 0; o < N; ++o)
+        z1[o] += md->xr[o];
+    memcpy(z, z1, sizeof(double) * (size_t)Z);
+    ++s->n_ode[side][0]; /* one exact step of the interval */
+    return 1;
+}
+
+/* [t0, t1] (from t_k) of the side by Dormand-Prince from z's state (updated), which locates
+ * any event and flips the mode; the inputs w go on exactly: t1 - t0 is reps times the span
+ * of sw (e^{S h}: the interval's or the sub-interval's).  0, or -1 (the step budget ran
+ * out). */
+static int dp_interval(qb_sim *s, int side, double *z, double t0, double t1, const double *sw, int reps)
+{
+    const qbsim_expo_side *E = &s->expo[side];
+    const int N = E->N, nw = E->P - N;
+    double X[NX], w1[QBSIM_EXPO_MAXW];
+    int o, j, r;
+    memset(X, 0, sizeof X);
+    memcpy(X, z, sizeof(double) * (size_t)N);
+    if (qbsim_ode_span(s, side, X, t0, t1) != 0)
+        return -1;
+    memcpy(z, X, sizeof(double) * (size_t)N);
+    for (r = 0; r < reps; ++r) {
+        for (o = 0; o < nw; ++o) { /* w <- e^{S h} w */
+            double acc = 0.0;
+            for (j = 0; j < nw; ++j)
+                acc += sw[o * nw + j] * z[N + j];
+            w1[o] = acc;
+        }
+        memcpy(z + N, w1, sizeof(double) * (size_t)nw);
+    }
+    return 0;
+}
+
 /* The period interval by interval on the side's check grid (the whole period's check
- * failed): each interval by its mode's map e^{M h} on z = [X, w] where that mode is linear
- * and certified over it (the same test on the interval), else by Dormand-Prince, which
- * locates the event and flips the mode; the inputs w go on exactly either way.  0, or -1
- * (Dormand-Prince's step budget ran out). */
+ * failed): each interval by its mode's map e^{M h} where that mode is linear and certified
+ * over it (map_interval).  An interval where a linear mode is not certified holds the event
+ * (or a graze): it goes by its QBSIM_EXPO_NSUB sub-intervals the same way, and only the
+ * sub-interval that holds the event goes to Dormand-Prince.  Why: the reference's steps
+ * there are bounded by its tolerance (rho h ~ 0.05 at rtol 1e-8), so an event cost it about
+ * six steps over a check interval (rho h <= 1); over a sub-interval it costs one or two
+ * besides the steps that land on the event, and the new mode goes on by its maps.  An
+ * interval whose mode is not linear goes to Dormand-Prince whole.  0, or -1 (Dormand-Prince's
+ * step budget ran out). */
 static int by_intervals(qb_sim *s, int side, const double *q)
 {
     qbsim_expo_side *E = &s->expo[side];
-    const int N = E->N, Z = E->P, nw = Z - N, nc = E->nc;
+    const int N = E->N, nw = E->P - N, nc = E->nc;
     const double T = s->p->ts;
-    double z[ZMAX], z1[ZMAX], X[NX];
-    int i, k, o, j;
+    double z[ZMAX];
+    int i, j, k, inside;
     memcpy(z, s->ode_x[side], sizeof(double) * (size_t)N); /* absolute */
     memcpy(z + N, q + N, sizeof(double) * 3);
     for (k = 0; k < nw - 3; ++k)
         z[N + 3 + k] = qbsim_dot(E->chain[k], q + N + 3, QBSIM_EXPO_NODES);
     for (i = 0; i < nc; ++i) { /* z: the absolute state and the inputs */
-        const qbsim_expo_mode *md = &E->mode[mode_slot(s, side, z)];
-        int ok = md->ok;
-        if (ok) {
-            double zs[ZMAX]; /* the mode's coordinates: X - X_ref */
-            memcpy(zs, z, sizeof(double) * (size_t)Z);
-            for (o = 0; o < N; ++o)
-                zs[o] -= md->xr[o];
-            for (o = 0; o < Z; ++o)
-                z1[o] = qbsim_dot(md->eh + o * Z, zs, Z);
-            for (k = 0; k < md->nev && ok; ++k) {
-                const double *rg = md->gz + 2 * k * Z, *rd = rg + Z;
-                const double g0 = qbsim_dot(rg, zs, Z), m0 = qbsim_dot(rd, zs, Z), g1 = qbsim_dot(rg, z1, Z), m1 = qbsim_dot(rd, z1, Z);
-                ok = g0 > 0.0 && g1 > 0.0 &&
-                     hermite_clear(g0, m0, g1, m1, QBSIM_EXPO_MARGIN * (fabs(g0) + fabs(g1) + fabs(m0) + fabs(m1)));
-            }
-            for (o = 0; o < N && ok; ++o)
-                ok = fabs(z1[o]) < HUGE_VAL;
-            if (ok) {
-                for (o = 0; o < N; ++o)
-                    z1[o] += md->xr[o];
-                memcpy(z, z1, sizeof(double) * (size_t)Z);
-                ++s->n_ode[side][0]; /* one exact step of the interval */
+        const double t0 = T * (double)i / nc, t1 = i + 1 == nc ? T : T * (double)(i + 1) / nc;
+        if (map_interval(s, side, z, 0, &inside))
+            continue;
+        if (!inside) {
+            if (dp_interval(s, side, z, t0, t1, E->sw, 1) != 0)
+                return -1;
+            continue;
+        }
+        for (j = 0; j < QBSIM_EXPO_NSUB; ++j) {
+            const double ta = t0 + (t1 - t0) * (double)j / QBSIM_EXPO_NSUB;
+            const double tb = j + 1 == QBSIM_EXPO_NSUB ? t1 : t0 + (t1 - t0) * (double)(j + 1) / QBSIM_EXPO_NSUB;
+            if (map_interval(s, side, z, 1, &inside))
                 continue;
+            if (!inside) { /* Dormand-Prince's ground: the rest at once */
+                if (dp_interval(s, side, z, ta, t1, E->sws, QBSIM_EXPO_NSUB - j) != 0)
+                    return -1;
+                break;
             }
+            if (dp_interval(s, side, z, ta, tb, E->sws, 1) != 0)
+                return -1;
         }
-        memset(X, 0, sizeof X);
-        memcpy(X, z, sizeof(double) * (size_t)N);
-        if (qbsim_ode_span(s, side, X, T * (double)i / nc, i + 1 == nc ? T : T * (double)(i + 1) / nc) != 0)
-            return -1;
-        memcpy(z, X, sizeof(double) * (size_t)N);
-        for (o = 0; o < nw; ++o) { /* w <- e^{S h} w */
-            double acc = 0.0;
-            for (j = 0; j < nw; ++j)
-                acc += E->sw[o * nw + j] * z[N + j];
-            z1[o] = acc;
-        }
-        memcpy(z + N, z1, sizeof(double) * (size_t)nw);
     }
     memcpy(s->ode_x[side], z, sizeof(double) * (size_t)N);
     return 0;
@@ -300,7 +358,7 @@ int qbsim_expo_period(qb_sim *s, int side)
 {
     qbsim_expo_side *E = &s->expo[side];
     const int N = E->N, P = E->P;
-    double q[NX + 3 + QBSIM_EXPO_NODES], X1[NX];
+    double q[NX + 3 + QBSIM_EXPO_NODES], X1[QBSIM_ROWS4(NX)];
     const qbsim_expo_mode *md;
     int i, k, o;
     if (!E->on)
@@ -328,7 +386,7 @@ int qbsim_expo_period(qb_sim *s, int side)
                 q[N + 3 + k] = op_input(s, E->node_j[k], E->node_v[k]);
         }
     }
-    gemv_cols(md->end, q, N, P, X1);
+    gemv_cols(md->end, q, QBSIM_ROWS4(N), P, X1);
     for (o = 0; o < N; ++o)
         X1[o] += md->xr[o];
     if (E->n_e > 0 && !E->exact_poly) { /* the interpolation residual against the stated tolerance */

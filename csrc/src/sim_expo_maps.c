@@ -102,16 +102,16 @@ static int side_modes(const qb_sim_params *p, int side)
     return n;
 }
 
-/* Doubles per mode: the end map (N x P), the check points' rows of the functionals
+/* Doubles per mode: the end map (QBSIM_ROWS4(N) x P), the check points' rows of the functionals
  * ((nc + 1) nf 2 (P - 1): value and slope, the filter's column left out -- it does not act
  * back, so its coefficient is 0), the interval map e^{M h} (Z x Z, Z = P) and the event
  * rows over z (nev 2 Z), the kernel norms (N), the events' a and d (4 NEV) and the excursion
- * bound's rows and coordinates (NEV (N + P) + 3 N). */
+ * bound's rows and coordinates (NEV (N + P) + 3 N), the sub-interval map (Z x Z). */
 static int64_t mode_len(const qb_sim_params *p, int side)
 {
     const int64_t N = side_states(p, side), P = side_params(p, side), nf = side_funs(p, side);
-    return N * P + (int64_t)(QBSIM_EXPO_NC_MAX + 1) * nf * 2 * (P - 1) + P * P + QBSIM_EXPO_NEV * 2 * P + N +
-           4 * QBSIM_EXPO_NEV + QBSIM_EXPO_NEV * (N + P) + 3 * N;
+    return QBSIM_ROWS4(N) * P + (int64_t)(QBSIM_EXPO_NC_MAX + 1) * nf * 2 * (P - 1) + P * P + QBSIM_EXPO_NEV * 2 * P +
+           N + 4 * QBSIM_EXPO_NEV + QBSIM_EXPO_NEV * (N + P) + 3 * N + P * P;
 }
 
 static int64_t side_len(const qb_sim_params *p, int side)
@@ -299,6 +299,18 @@ static double spectral_bound(int Z, const double *M)
     return exp(logn);
 }
 
+/* A (n x n) by rows -> by columns, in place. */
+static void transpose(int n, double *A)
+{
+    int i, j;
+    for (i = 0; i < n; ++i)
+        for (j = i + 1; j < n; ++j) {
+            const double t = A[i * n + j];
+            A[i * n + j] = A[j * n + i];
+            A[j * n + i] = t;
+        }
+}
+
 /* Solve the 6 x 6 Vandermonde system of the nodes: Vinv[n][j], c_n = sum_j Vinv[n][j] e_j. */
 static int vandermonde_inverse(const double *v, double Vinv[QBSIM_EXPO_NODES][QBSIM_EXPO_NODES])
 {
@@ -440,13 +452,14 @@ static int build_mode(qb_sim *s, int side, int c, int r, qbsim_expo_mode *md, do
     md->nev = nev;
     md->nc = *need; /* the whole period's check points: this mode's own density */
     md->end = work;
-    md->ev = work + N * P;
+    md->ev = work + QBSIM_ROWS4(N) * P;
     md->eh = md->ev + (size_t)(QBSIM_EXPO_NC_MAX + 1) * (size_t)(nf * 2 * P1);
     md->gz = md->eh + (size_t)(Z * Z);
     md->knorm = md->gz + (size_t)(QBSIM_EXPO_NEV * 2 * Z);
     md->a = md->knorm + N;
     md->d = md->a + 3 * QBSIM_EXPO_NEV;
     md->bw = md->d + QBSIM_EXPO_NEV;
+    md->es = md->bw + (size_t)(QBSIM_EXPO_NEV * (N + P) + 3 * N);
     for (k = 0; k < nev; ++k) {
         int used = 0;
         md->d[k] = dg[k];
@@ -481,10 +494,15 @@ static int build_mode(qb_sim *s, int side, int c, int r, qbsim_expo_mode *md, do
             MT[i] = M[i] * (T / (double)nc);
         if (qbsim_expm(Z, MT, md->eh) != 0)
             return -1;
+        for (i = 0; i < Z * Z; ++i) /* and of its sub-intervals (an event's interval) */
+            MT[i] = M[i] * (T / (double)(nc * QBSIM_EXPO_NSUB));
+        if (qbsim_expm(Z, MT, md->es) != 0)
+            return -1;
         for (ip = 0; ip <= npts; ++ip) {
             const double t = T * (double)ip / (double)npts;
             double Zq[NX * ZMAX]; /* rows 0..N-1 of e^{M t} Tq: X(t) over q */
             double Dq[NX * ZMAX]; /* rows 0..N-1 of M e^{M t} Tq: X'(t) over q */
+            double EtTq[ZMAX * ZMAX]; /* e^{M t} Tq: z(t) over q */
             if (ip == 1 && npts == nc) { /* e^{M Ts / nc}: the interval map, just made */
                 memcpy(Et, md->eh, sizeof(double) * (size_t)(Z * Z));
                 memcpy(E1, Et, sizeof(double) * (size_t)(Z * Z));
@@ -499,26 +517,26 @@ static int build_mode(qb_sim *s, int side, int c, int r, qbsim_expo_mode *md, do
                 memcpy(MT, Et, sizeof(double) * (size_t)(Z * Z));
                 qbsim_matmul(Z, MT, E1, Et);
             }
+            for (k = 0; k < Z; ++k) /* e^{M t} Tq, each entry once (the rates reuse it) */
+                for (j = 0; j < P; ++j) {
+                    double a = 0.0;
+                    for (l = 0; l < Z; ++l)
+                        a += Et[k * Z + l] * Tq[l * P + j];
+                    EtTq[k * P + j] = a;
+                }
             for (i = 0; i < N; ++i)
                 for (j = 0; j < P; ++j) {
-                    double a = 0.0, d = 0.0;
-                    for (l = 0; l < Z; ++l)
-                        a += Et[i * Z + l] * Tq[l * P + j];
-                    for (k = 0; k < Z; ++k) {
-                        double ek = 0.0;
-                        if (M[i * Z + k] == 0.0)
-                            continue;
-                        for (l = 0; l < Z; ++l)
-                            ek += Et[k * Z + l] * Tq[l * P + j];
-                        d += M[i * Z + k] * ek;
-                    }
-                    Zq[i * P + j] = a;
+                    double d = 0.0;
+                    for (k = 0; k < Z; ++k)
+                        if (M[i * Z + k] != 0.0)
+                            d += M[i * Z + k] * EtTq[k * P + j];
+                    Zq[i * P + j] = EtTq[i * P + j];
                     Dq[i * P + j] = d;
                 }
-            if (ip == npts) /* column-major too */
-                for (i = 0; i < N; ++i)
+            if (ip == npts) /* column-major too, the rows padded with zeros */
+                for (i = 0; i < QBSIM_ROWS4(N); ++i)
                     for (j = 0; j < P; ++j)
-                        md->end[j * N + i] = Zq[i * P + j];
+                        md->end[j * QBSIM_ROWS4(N) + i] = i < N ? Zq[i * P + j] : 0.0;
             if (nch > 0) { /* the operator input's kernel K(t) = e^{A t} b_e: trapezoid */
                 const double wgt = (ip == 0 || ip == npts ? 0.5 : 1.0) * T / (double)npts;
                 for (i = 0; i < N; ++i) {
@@ -557,10 +575,12 @@ static int build_mode(qb_sim *s, int side, int c, int r, qbsim_expo_mode *md, do
     }
     if (nev > 0 && qbsim_expo_bound_rows(md, N, P, ne, T, M, Tq, cg) != 0)
         return -1;
+    transpose(Z, md->eh); /* by columns for the period (built by rows: the check points above) */
+    transpose(Z, md->es);
     /* the trapezoid's error on |K|: at most a factor; take twice the sum */
     for (i = 0; i < N; ++i)
         md->knorm[i] *= 2.0;
-    for (i = 0; i < N * P; ++i)
+    for (i = 0; i < QBSIM_ROWS4(N) * P; ++i)
         if (!(fabs(md->end[i]) < HUGE_VAL))
             return -1;
     md->ok = 1;
@@ -727,12 +747,15 @@ void qbsim_expo_init(qb_sim *s)
         {
             const int nw = E->P - E->N;
             double Sm[QBSIM_EXPO_MAXW * QBSIM_EXPO_MAXW], h = p->ts / (double)nc;
-            memset(Sm, 0, sizeof Sm);
-            Sm[2 * nw + 2] = -p->actuator.lag_cutoff * h;
-            for (k = 0; k + 1 < nw - 3; ++k)
-                Sm[(3 + k) * nw + 4 + k] = h / p->ts;
-            if (qbsim_expm(nw, Sm, E->sw) != 0)
-                E->on = 0;
+            int sub;
+            for (sub = 0; sub < 2; ++sub, h /= QBSIM_EXPO_NSUB) { /* the interval, its sub-interval */
+                memset(Sm, 0, sizeof Sm);
+                Sm[2 * nw + 2] = -p->actuator.lag_cutoff * h;
+                for (k = 0; k + 1 < nw - 3; ++k)
+                    Sm[(3 + k) * nw + 4 + k] = h / p->ts;
+                if (qbsim_expm(nw, Sm, sub ? E->sws : E->sw) != 0)
+                    E->on = 0;
+            }
         }
         for (k = 0; k < QBSIM_EXPO_NODES; ++k) /* w_k(0) = k! c_k */
             for (j = 0; j < QBSIM_EXPO_NODES; ++j) {

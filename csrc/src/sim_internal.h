@@ -93,17 +93,21 @@ typedef struct {
 #define QBSIM_EXPO_NC_MIN 4   /* check intervals per period, at least */
 #define QBSIM_EXPO_NC_MAX 32  /* and at most (a stiffer mode is not accelerated) */
 #define QBSIM_EXPO_THETA 1.0  /* rho(plant part of M) x check interval, at most */
+#define QBSIM_EXPO_NSUB 8     /* sub-intervals of a check interval where an event is */
 /* the Hermite check's margin per unit of |g0| + |g1| + |h g0'| + |h g1'|: twice the cubic's
  * interpolation error (rho h)^4 / 384 at rho h = QBSIM_EXPO_THETA */
 #define QBSIM_EXPO_MARGIN (2.0 * QBSIM_EXPO_THETA * QBSIM_EXPO_THETA * QBSIM_EXPO_THETA * QBSIM_EXPO_THETA / 384.0)
 #define QBSIM_EXPO_MAXW (3 + QBSIM_EXPO_NODES) /* the inputs' generator: 1, u, lag, chain */
+#define QBSIM_ROWS4(n) (((n) + 3) / 4 * 4) /* n rounded up to a multiple of 4 */
 typedef struct {
     int ok;      /* the mode is linear and its maps are built */
     int nc, nev; /* check intervals (0: no event functions), event functions */
-    double *end; /* workspace, N x P: X(Ts) = end . q */
+    double *end; /* workspace, X(Ts) = end . q: by columns of QBSIM_ROWS4(N) rows (the rows
+                  * past N zero), so that the period's product runs four rows at a time */
     double *ev;  /* workspace, the functionals phi (value, h phi') at the nc + 1 check
                   * points over q without its filter entry, column-major */
-    double *eh;  /* workspace, Z x Z (Z = P): z(t + h) = eh z(t), z = [X, w], h = Ts / nc */
+    double *eh;  /* workspace, Z x Z (Z = P) by columns: z(t + h) = eh z(t), z = [X, w], h = Ts / nc */
+    double *es;  /* workspace, Z x Z by columns: the same over h / QBSIM_EXPO_NSUB */
     double *gz;  /* workspace, nev x {g, h g'} x Z rows over z */
     double *knorm; /* workspace, N: int_0^Ts |K_i|, K = e^{A s} b_e (x2) */
     double *a, *d; /* workspace, event k = a[3k..3k+2] . phi + d[k] */
@@ -118,6 +122,7 @@ typedef struct {
     int nc;       /* check intervals per period (the finest any mode of the side asks for) */
     int on_grid, exact_poly; /* the nodes are grid points; the input is a polynomial itself */
     double sw[QBSIM_EXPO_MAXW * QBSIM_EXPO_MAXW]; /* e^{S h}: the inputs w over an interval */
+    double sws[QBSIM_EXPO_MAXW * QBSIM_EXPO_MAXW]; /* e^{S h / QBSIM_EXPO_NSUB} */
     double chain[QBSIM_EXPO_NODES][QBSIM_EXPO_NODES]; /* w_k(0) = chain[k] . e_nodes */
     int node_j[QBSIM_EXPO_NODES], chk_j[QBSIM_EXPO_RCHK]; /* grid index, or -1: evaluate */
     double node_v[QBSIM_EXPO_NODES], chk_v[QBSIM_EXPO_RCHK];

@@ -196,21 +196,35 @@ def test_device_tables_in_a_scenario_are_checked_by_the_device_schema():
 def test_two_inertia_friction_and_wall_run_with_events():
     """A two-inertia slave with saturated-linear Coulomb friction on its motor and a
     no-pull aluminium wall at its load: the run takes events (wall, clamp, friction
-    regions) and its wall torque converges with the tolerance."""
+    regions), and its wall torque at rtol 1e-7 and 1e-9 is within the tolerance (10 rtol,
+    and no tighter than 2e-9) of an independent integration: Dormand-Prince alone, the
+    accelerator off (QBSIM_RUN_NO_ACCEL), at rtol 1e-12 (converged: within 1.6e-11 of
+    rtol 1e-13).  Measured: 9.3e-10 at both; before the accelerator took the events'
+    check intervals by sub-intervals, 1.2e-6 at rtol 1e-7."""
+    from sim_support import RUN_NO_ACCEL, run_opts
+
+    from qbilateral.sim import _native, build_params
+
     slave = {"model": "two-inertia", **JOINT, "encoder_at": "motor", "accelerometer_at": "motor",
              "coulomb": 6.7e-3, "coulomb_velocity": 2e-3, "friction_model": "linear_saturated"}  # fmt: skip
     doc = _scenario({}, slave, duration=0.6)
     doc["environment"] = {"type": "kelvin_voigt", "preset": "aluminium", "position": 0.1, "no_pull": True}
     doc["operator"]["motion"] = {"type": "press", "theta_start": 0.0, "theta_press": 0.2, "approach_time": 0.2,
                                  "hold_time": 0.1, "release_time": 0.2, "rest_time": 0.05}  # fmt: skip
-    runs = {}
-    for rtol in (1e-7, 1e-9, 1e-11):
-        runs[rtol] = run_stats(ScenarioConfig.from_dict({**doc, "timing": {**doc["timing"], "rtol": rtol, "atol": rtol * 1e-3}}))
-    ref = runs[1e-11][0]["tau_reac_s"]
+    def config(rtol):
+        return ScenarioConfig.from_dict({**doc, "timing": {**doc["timing"], "rtol": rtol, "atol": rtol * 1e-3}})
+
+    cfg = config(1e-12)
+    params, keep = build_params(cfg, design_for(cfg))  # keep: the arrays params points into
+    rc, _, out, _ = run_opts(params, RUN_NO_ACCEL)
+    assert rc == 0
+    ref = out[_native.signal_names().index("tau_reac_s")]
     assert np.max(ref) > 0.02  # it presses on the wall (about 0.07 N m)
-    assert runs[1e-11][1]["events"][1] >= 3
-    e7, e9 = (np.max(np.abs(runs[r][0]["tau_reac_s"] - ref)) / np.max(ref) for r in (1e-7, 1e-9))
-    assert e9 < 1e-6 and e9 < 0.1 * e7, (e7, e9)
+    for rtol in (1e-7, 1e-9):
+        res, stats = run_stats(config(rtol))
+        assert stats["events"][1] >= 3
+        err = np.max(np.abs(res["tau_reac_s"] - ref)) / np.max(ref)
+        assert err < max(10 * rtol, 2e-9), (rtol, err)
 
 
 def _lti_side(a):

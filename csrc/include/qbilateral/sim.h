@@ -147,7 +147,7 @@ typedef struct qb_sim qb_sim;
 
 /** An upper bound of qb_sim_state_size() [bytes]; the core refuses to compile when its
  *  state outgrows it (sim.c), so a qb_sim_storage always holds a qb_sim. */
-#define QB_SIM_STATE_MAX_BYTES 16384
+#define QB_SIM_STATE_MAX_BYTES 20480
 /** Storage for one qb_sim, aligned for any of its members: `qb_sim_storage st;
  *  qb_sim *s = (qb_sim *)&st;` (as struct sockaddr_storage is used). */
 typedef union {
