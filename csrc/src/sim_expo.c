@@ -107,9 +107,17 @@ static double op_input(qb_sim *s, int j, double v)
     return (kh * thi + kd * thid) + tauh;
 }
 
+/* The period's kernels are inlined where their sizes are constants (qbsim_expo_period's
+ * switch), so that the compiler unrolls them for the usual sides. */
+#if defined(__GNUC__)
+#define QBSIM_KERNEL static inline __attribute__((always_inline))
+#else
+#define QBSIM_KERNEL static inline
+#endif
+
 /* y = A x for A stored by columns (column j: the nr coefficients of x_j): independent sums,
  * which the compiler vectorizes (the rows of a dot product would be one dependency chain). */
-static void gemv_cols(const double *A, const double *x, int nr, int nc, double *y)
+QBSIM_KERNEL void gemv_cols(const double *A, const double *x, int nr, int nc, double *y)
 {
     int r = 0, j;
     for (; r + 4 <= nr; r += 4) { /* four rows at a time: four independent sums */
@@ -275,18 +283,30 @@ static int dp_interval(qb_sim *s, int side, double *z, double t0, double t1, con
  * besides the steps that land on the event, and the new mode goes on by its maps.  An
  * interval whose mode is not linear goes to Dormand-Prince whole.  0, or -1 (Dormand-Prince's
  * step budget ran out). */
-static int by_intervals(qb_sim *s, int side, const double *q)
+static int by_intervals(qb_sim *s, int side, const double *q, int from)
 {
     qbsim_expo_side *E = &s->expo[side];
     const int N = E->N, nw = E->P - N, nc = E->nc;
     const double T = s->p->ts;
-    double z[ZMAX];
+    double z[ZMAX], w1[QBSIM_EXPO_MAXW];
     int i, j, k, inside;
     memcpy(z, s->ode_x[side], sizeof(double) * (size_t)N); /* absolute */
     memcpy(z + N, q + N, sizeof(double) * 3);
     for (k = 0; k < nw - 3; ++k)
         z[N + 3 + k] = qbsim_dot(E->chain[k], q + N + 3, QBSIM_EXPO_NODES);
-    for (i = 0; i < nc; ++i) { /* z: the absolute state and the inputs */
+    if (from > 0) { /* the intervals before `from` passed the period's test: z there directly */
+        const qbsim_expo_mode *md = &E->mode[mode_slot(s, side, z)];
+        double X[QBSIM_ROWS4(NX)];
+        gemv_cols(md->xg + (size_t)from * QBSIM_ROWS4(N) * E->P, q, QBSIM_ROWS4(N), E->P, X);
+        for (k = 0; k < N; ++k)
+            z[k] = X[k] + md->xr[k];
+        for (i = 0; i < from; ++i) { /* w <- e^{S h} w */
+            for (k = 0; k < nw; ++k)
+                w1[k] = qbsim_dot(E->sw + k * nw, z + N, nw);
+            memcpy(z + N, w1, sizeof(double) * (size_t)nw);
+        }
+    }
+    for (i = from; i < nc; ++i) { /* z: the absolute state and the inputs */
         const double t0 = T * (double)i / nc, t1 = i + 1 == nc ? T : T * (double)(i + 1) / nc;
         if (map_interval(s, side, z, 0, &inside))
             continue;
@@ -326,7 +346,7 @@ static inline int hermite_clear(double g0, double m0, double g1, double m1, doub
  * The usual period, away from the wall and from the friction's bounds, is certified by
  * this alone: about nev (N + P) products instead of the check points' (nc + 1) 2 nf (P - 1)
  * and their Hermite tests. */
-static int excursion_clear(const qbsim_expo_mode *md, int N, int P, int ne, const double *X, const double *q)
+QBSIM_KERNEL int excursion_clear(const qbsim_expo_mode *md, int N, int P, int ne, const double *X, const double *q)
 {
     const double *K = md->bw + (size_t)(QBSIM_EXPO_NEV * (N + P));
     const double e0 = ne > 0 ? q[N + 3] : 0.0;
@@ -354,18 +374,13 @@ static int excursion_clear(const qbsim_expo_mode *md, int N, int P, int ne, cons
     return 1;
 }
 
-int qbsim_expo_period(qb_sim *s, int side)
+/* The period's end state X1 (QBSIM_ROWS4(N)) and its q by the held mode's maps, and the
+ * excursion bound: 1 (X1 certified by the bound alone), 0 (X1 finite, the check points
+ * decide), -1 (not this way: the input's residual or a non-finite X1). */
+QBSIM_KERNEL int period_core(qb_sim *s, int side, const qbsim_expo_mode *md, int N, int P, double *q, double *X1)
 {
     qbsim_expo_side *E = &s->expo[side];
-    const int N = E->N, P = E->P;
-    double q[NX + 3 + QBSIM_EXPO_NODES], X1[QBSIM_ROWS4(NX)];
-    const qbsim_expo_mode *md;
-    int i, k, o;
-    if (!E->on)
-        return 0;
-    md = &E->mode[mode_slot(s, side, s->ode_x[side])];
-    if (!md->ok)
-        return 0;
+    int k, o;
     for (o = 0; o < N; ++o)
         q[o] = s->ode_x[side][o] - md->xr[o];
     q[N] = 1.0;
@@ -403,12 +418,38 @@ int qbsim_expo_period(qb_sim *s, int side)
         res = res - 16.0 * DBL_EPSILON * E->lsum * emax;
         for (o = 0; o < N; ++o)
             if (!(2.0 * res * md->knorm[o] <= 0.1 * (s->p->atol + s->p->rtol * fmax(fabs(s->ode_x[side][o]), fabs(X1[o])))))
-                return 0;
+                return -1;
     }
     for (o = 0; o < N; ++o)
         if (!(fabs(X1[o]) < HUGE_VAL))
-            return 0;
-    if (md->nc > 0 && !(s->run_flags & QBSIM_RUN_NO_BOUND) && excursion_clear(md, N, P, E->n_e, s->ode_x[side], q)) {
+            return -1;
+    return md->nc > 0 && !(s->run_flags & QBSIM_RUN_NO_BOUND) && excursion_clear(md, N, P, E->n_e, s->ode_x[side], q);
+}
+
+int qbsim_expo_period(qb_sim *s, int side)
+{
+    qbsim_expo_side *E = &s->expo[side];
+    const int N = E->N, P = E->P;
+    double q[NX + 3 + QBSIM_EXPO_NODES], X1[QBSIM_ROWS4(NX)];
+    const qbsim_expo_mode *md;
+    int i, k, r;
+    if (!E->on)
+        return 0;
+    md = &E->mode[mode_slot(s, side, s->ode_x[side])];
+    if (!md->ok)
+        return 0;
+    /* the usual sides' sizes as constants (a rigid rotor with its filter, N = 3; a
+     * two-inertia joint, N = 5; with the operator's six nodes or without) */
+    switch (N * 100 + P) {
+    case 306: r = period_core(s, side, md, 3, 6, q, X1); break;
+    case 312: r = period_core(s, side, md, 3, 12, q, X1); break;
+    case 508: r = period_core(s, side, md, 5, 8, q, X1); break;
+    case 514: r = period_core(s, side, md, 5, 14, q, X1); break;
+    default: r = period_core(s, side, md, N, P, q, X1); break;
+    }
+    if (r < 0)
+        return 0;
+    if (r > 0) {
         ++E->n_bound;
     } else if (md->nc > 0) {
         /* every functional's value and slope at the check points in one pass of
@@ -417,6 +458,7 @@ int qbsim_expo_period(qb_sim *s, int side)
         enum { NP = QBSIM_EXPO_NC_MAX + 1 };
         double G[NP * 3 * 2], q1[NX + 2 + QBSIM_EXPO_NODES];
         const int nf = E->nf, n1 = md->nc + 1;
+        int first = n1; /* the first check interval that fails, of any event */
         memcpy(q1, q, sizeof(double) * (size_t)(N - 1));
         memcpy(q1 + N - 1, q + N, sizeof(double) * (size_t)(P - N));
         gemv_cols(md->ev, q1, n1 * nf * 2, P - 1, G);
@@ -433,7 +475,7 @@ int qbsim_expo_period(qb_sim *s, int side)
             const double *gv1 = f1 >= 0 ? G + 2 * f1 * n1 : gv0, *gs1 = gv1 + n1;
             double gp = 0.0, mp = 0.0, sp = 0.0;
             int bad = 0;
-            for (i = 0; i < n1 && !bad; ++i) {
+            for (i = 0; i < n1 && i <= first && !bad; ++i) {
                 const double gi = d0 + (a0 * gv0[i] + a1 * gv1[i]);
                 const double mi = a0 * gs0[i] + a1 * gs1[i];
                 const double si = QBSIM_EXPO_MARGIN * (fabs(gi) + fabs(mi));
@@ -447,10 +489,12 @@ int qbsim_expo_period(qb_sim *s, int side)
                 mp = mi;
                 sp = si;
             }
-            if (bad) {
-                ++E->n_split;
-                return by_intervals(s, side, q) == 0 ? 1 : -1;
-            }
+            if (bad) /* point i - 1 failed, or the interval that ends there */
+                first = i - 1 > 0 ? i - 2 : 0;
+        }
+        if (first < n1) { /* the first interval that failed, of any event: from there on */
+            ++E->n_split;
+            return by_intervals(s, side, q, first * E->nc / md->nc) == 0 ? 1 : -1;
         }
     }
     memcpy(s->ode_x[side], X1, sizeof(double) * (size_t)N);

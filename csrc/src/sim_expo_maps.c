@@ -106,12 +106,14 @@ static int side_modes(const qb_sim_params *p, int side)
  * ((nc + 1) nf 2 (P - 1): value and slope, the filter's column left out -- it does not act
  * back, so its coefficient is 0), the interval map e^{M h} (Z x Z, Z = P) and the event
  * rows over z (nev 2 Z), the kernel norms (N), the events' a and d (4 NEV) and the excursion
- * bound's rows and coordinates (NEV (N + P) + 3 N), the sub-interval map (Z x Z). */
+ * bound's rows and coordinates (NEV (N + P) + 3 N), the sub-interval map (Z x Z), the
+ * states at the side's grid points over q ((NC_MAX + 1) ROWS4(N) P). */
 static int64_t mode_len(const qb_sim_params *p, int side)
 {
     const int64_t N = side_states(p, side), P = side_params(p, side), nf = side_funs(p, side);
     return QBSIM_ROWS4(N) * P + (int64_t)(QBSIM_EXPO_NC_MAX + 1) * nf * 2 * (P - 1) + P * P + QBSIM_EXPO_NEV * 2 * P +
-           N + 4 * QBSIM_EXPO_NEV + QBSIM_EXPO_NEV * (N + P) + 3 * N + P * P;
+           N + 4 * QBSIM_EXPO_NEV + QBSIM_EXPO_NEV * (N + P) + 3 * N + P * P +
+           (int64_t)(QBSIM_EXPO_NC_MAX + 1) * QBSIM_ROWS4(N) * P;
 }
 
 static int64_t side_len(const qb_sim_params *p, int side)
@@ -460,6 +462,7 @@ static int build_mode(qb_sim *s, int side, int c, int r, qbsim_expo_mode *md, do
     md->d = md->a + 3 * QBSIM_EXPO_NEV;
     md->bw = md->d + QBSIM_EXPO_NEV;
     md->es = md->bw + (size_t)(QBSIM_EXPO_NEV * (N + P) + 3 * N);
+    md->xg = md->es + (size_t)(Z * Z);
     for (k = 0; k < nev; ++k) {
         int used = 0;
         md->d[k] = dg[k];
@@ -575,6 +578,28 @@ static int build_mode(qb_sim *s, int side, int c, int r, qbsim_expo_mode *md, do
     }
     if (nev > 0 && qbsim_expo_bound_rows(md, N, P, ne, T, M, Tq, cg) != 0)
         return -1;
+    { /* the states at the side's grid points: e^{M t_j} = (e^{M h})^j, rows 0..N-1, times Tq */
+        const int N4 = QBSIM_ROWS4(N);
+        double Ej[ZMAX * ZMAX], Ek[ZMAX * ZMAX];
+        int jp;
+        memset(Ej, 0, sizeof Ej);
+        for (i = 0; i < Z; ++i)
+            Ej[i * Z + i] = 1.0;
+        for (jp = 0; jp <= nc; ++jp) {
+            double *blk = md->xg + (size_t)jp * N4 * P;
+            if (jp > 0) {
+                qbsim_matmul(Z, Ej, md->eh, Ek);
+                memcpy(Ej, Ek, sizeof(double) * (size_t)(Z * Z));
+            }
+            for (i = 0; i < N4; ++i)
+                for (j = 0; j < P; ++j) {
+                    double a = 0.0;
+                    for (l = 0; i < N && l < Z; ++l)
+                        a += Ej[i * Z + l] * Tq[l * P + j];
+                    blk[j * N4 + i] = a;
+                }
+        }
+    }
     transpose(Z, md->eh); /* by columns for the period (built by rows: the check points above) */
     transpose(Z, md->es);
     /* the trapezoid's error on |K|: at most a factor; take twice the sum */

@@ -108,6 +108,8 @@ typedef struct {
                   * points over q without its filter entry, column-major */
     double *eh;  /* workspace, Z x Z (Z = P) by columns: z(t + h) = eh z(t), z = [X, w], h = Ts / nc */
     double *es;  /* workspace, Z x Z by columns: the same over h / QBSIM_EXPO_NSUB */
+    double *xg;  /* workspace, X(t_j) - xr over q at the side's grid points t_j = j Ts / nc,
+                  * j = 0 .. nc: per j a block like end's (QBSIM_ROWS4(N) x P by columns) */
     double *gz;  /* workspace, nev x {g, h g'} x Z rows over z */
     double *knorm; /* workspace, N: int_0^Ts |K_i|, K = e^{A s} b_e (x2) */
     double *a, *d; /* workspace, event k = a[3k..3k+2] . phi + d[k] */
