@@ -629,6 +629,8 @@ void qb_sim_stats(const qb_sim *s, int64_t *stats)
         stats[9] = s->expo[S].n_acc;
         stats[10] = s->expo[M].n_bound;
         stats[11] = s->expo[S].n_bound;
+        stats[12] = s->expo[M].n_exact;
+        stats[13] = s->expo[S].n_exact;
     }
 }
 

@@ -53,10 +53,11 @@
  * A period that fails the test goes interval by interval on the side's common grid (the
  * finest n_c of its modes): an interval by its mode's map e^{M h} on z = [X, w] where the
  * same test holds on it; an interval that fails it by its QBSIM_EXPO_NSUB sub-intervals
- * the same way (e^{M h / NSUB}), and only a sub-interval that fails that by Dormand-Prince
- * (which locates the event and flips the mode); the inputs w go on exactly either way.  So
- * an event costs Dormand-Prince steps over one sub-interval, not over the period
- * (by_intervals).
+ * the same way (e^{M h / NSUB}), and a sub-interval that fails that on the exact solution
+ * (sim_expo_event.c: the event located as the root of its polynomial, the mode flipped as
+ * Dormand-Prince flips it), Dormand-Prince only where that cannot; the inputs w go on
+ * exactly either way (by_intervals).  The period starts at its first failing check
+ * interval, its state there by a map over q (md->xg).
  *
  * Rounding.  In contact the maps act on X - X_ref, X_ref = the plant at rest with its
  * contact point on the wall (xref_init): the wall force then comes from the penetration
@@ -107,54 +108,6 @@ static double op_input(qb_sim *s, int j, double v)
     return (kh * thi + kd * thid) + tauh;
 }
 
-/* The period's kernels are inlined where their sizes are constants (qbsim_expo_period's
- * switch), so that the compiler unrolls them for the usual sides. */
-#if defined(__GNUC__)
-#define QBSIM_KERNEL static inline __attribute__((always_inline))
-#else
-#define QBSIM_KERNEL static inline
-#endif
-
-/* y = A x for A stored by columns (column j: the nr coefficients of x_j): independent sums,
- * which the compiler vectorizes (the rows of a dot product would be one dependency chain). */
-QBSIM_KERNEL void gemv_cols(const double *A, const double *x, int nr, int nc, double *y)
-{
-    int r = 0, j;
-    for (; r + 4 <= nr; r += 4) { /* four rows at a time: four independent sums */
-        double y0 = 0.0, y1 = 0.0, y2 = 0.0, y3 = 0.0;
-        const double *a = A + r;
-        for (j = 0; j < nc; ++j, a += nr) {
-            const double xj = x[j];
-            y0 += a[0] * xj;
-            y1 += a[1] * xj;
-            y2 += a[2] * xj;
-            y3 += a[3] * xj;
-        }
-        y[r] = y0;
-        y[r + 1] = y1;
-        y[r + 2] = y2;
-        y[r + 3] = y3;
-    }
-    if (r + 2 <= nr) { /* two rows */
-        double y0 = 0.0, y1 = 0.0;
-        const double *a = A + r;
-        for (j = 0; j < nc; ++j, a += nr) {
-            y0 += a[0] * x[j];
-            y1 += a[1] * x[j];
-        }
-        y[r] = y0;
-        y[r + 1] = y1;
-        r += 2;
-    }
-    if (r < nr) { /* the last row */
-        double y0 = 0.0;
-        const double *a = A + r;
-        for (j = 0; j < nc; ++j, a += nr)
-            y0 += a[0] * x[j];
-        y[r] = y0;
-    }
-}
-
 /* 1 when the cubic Hermite interpolant through (g0, m0), (g1, m1) on [0, 1] (m: slopes over
  * the interval) stays above `margin` (g0, g1 > margin already known). */
 static int hermite_min_clear(double g0, double m0, double g1, double m1, double margin)
@@ -189,6 +142,9 @@ static int hermite_min_clear(double g0, double m0, double g1, double m1, double 
 }
 
 static inline int hermite_clear(double g0, double m0, double g1, double m1, double margin);
+static int mode_slot(const qb_sim *s, int side, const double *X);
+
+int qbsim_expo_slot(const qb_sim *s, int side, const double *z) { return mode_slot(s, side, z); }
 
 /* The mode slot of the held modes and the state X (tanh: the sign of its velocity). */
 static int mode_slot(const qb_sim *s, int side, const double *X)
@@ -226,7 +182,7 @@ static int map_interval(qb_sim *s, int side, double *z, int sub, int *inside)
     memcpy(zs, z, sizeof(double) * (size_t)Z);
     for (o = 0; o < N; ++o)
         zs[o] -= md->xr[o];
-    gemv_cols(map, zs, Z, Z, z1);
+    qbsim_gemv_cols(map, zs, Z, Z, z1);
     for (k = 0; k < md->nev && ok; ++k) { /* the slope rows are h g' of the check interval */
         const double *rg = md->gz + 2 * k * Z, *rd = rg + Z;
         const double g0 = qbsim_dot(rg, zs, Z), m0 = sl * qbsim_dot(rd, zs, Z);
@@ -246,49 +202,54 @@ static int map_interval(qb_sim *s, int side, double *z, int sub, int *inside)
     return 1;
 }
 
+/* The inputs w of z = [X, w] over reps spans of sw (e^{S h}: the interval's or the
+ * sub-interval's): they go on exactly, whatever integrates X. */
+static void advance_inputs(const qbsim_expo_side *E, double *z, const double *sw, int reps)
+{
+    const int N = E->N, nw = E->P - N;
+    double w1[QBSIM_EXPO_MAXW];
+    int o, r;
+    for (r = 0; r < reps; ++r) {
+        for (o = 0; o < nw; ++o)
+            w1[o] = qbsim_dot(sw + o * nw, z + N, nw);
+        memcpy(z + N, w1, sizeof(double) * (size_t)nw);
+    }
+}
+
 /* [t0, t1] (from t_k) of the side by Dormand-Prince from z's state (updated), which locates
- * any event and flips the mode; the inputs w go on exactly: t1 - t0 is reps times the span
- * of sw (e^{S h}: the interval's or the sub-interval's).  0, or -1 (the step budget ran
- * out). */
+ * any event and flips the mode; the inputs w go on by advance_inputs (t1 - t0 = reps spans
+ * of sw).  0, or -1 (the step budget ran out). */
 static int dp_interval(qb_sim *s, int side, double *z, double t0, double t1, const double *sw, int reps)
 {
     const qbsim_expo_side *E = &s->expo[side];
-    const int N = E->N, nw = E->P - N;
-    double X[NX], w1[QBSIM_EXPO_MAXW];
-    int o, j, r;
+    const int N = E->N;
+    double X[NX];
     memset(X, 0, sizeof X);
     memcpy(X, z, sizeof(double) * (size_t)N);
     if (qbsim_ode_span(s, side, X, t0, t1) != 0)
         return -1;
     memcpy(z, X, sizeof(double) * (size_t)N);
-    for (r = 0; r < reps; ++r) {
-        for (o = 0; o < nw; ++o) { /* w <- e^{S h} w */
-            double acc = 0.0;
-            for (j = 0; j < nw; ++j)
-                acc += sw[o * nw + j] * z[N + j];
-            w1[o] = acc;
-        }
-        memcpy(z + N, w1, sizeof(double) * (size_t)nw);
-    }
+    advance_inputs(E, z, sw, reps);
     return 0;
 }
 
 /* The period interval by interval on the side's check grid (the whole period's check
- * failed): each interval by its mode's map e^{M h} where that mode is linear and certified
+ * failed), from interval `from` (the first that failed; the state there by its map over q,
+ * md->xg): each interval by its mode's map e^{M h} where that mode is linear and certified
  * over it (map_interval).  An interval where a linear mode is not certified holds the event
- * (or a graze): it goes by its QBSIM_EXPO_NSUB sub-intervals the same way, and only the
- * sub-interval that holds the event goes to Dormand-Prince.  Why: the reference's steps
- * there are bounded by its tolerance (rho h ~ 0.05 at rtol 1e-8), so an event cost it about
- * six steps over a check interval (rho h <= 1); over a sub-interval it costs one or two
- * besides the steps that land on the event, and the new mode goes on by its maps.  An
- * interval whose mode is not linear goes to Dormand-Prince whole.  0, or -1 (Dormand-Prince's
- * step budget ran out). */
+ * (or a graze): it goes by its QBSIM_EXPO_NSUB sub-intervals the same way, and the
+ * sub-interval that holds the event on the exact solution (qbsim_expo_exact), else by
+ * Dormand-Prince from where that stopped.  Why: Dormand-Prince's steps there are bounded by
+ * its tolerance (rho h ~ 0.05 at rtol 1e-8), so an event cost it about six steps over a
+ * check interval (rho h <= 1), and two or three more that land on the event.  An interval
+ * whose mode is not linear goes to Dormand-Prince whole.  0, or -1 (Dormand-Prince's step
+ * budget ran out). */
 static int by_intervals(qb_sim *s, int side, const double *q, int from)
 {
     qbsim_expo_side *E = &s->expo[side];
     const int N = E->N, nw = E->P - N, nc = E->nc;
     const double T = s->p->ts;
-    double z[ZMAX], w1[QBSIM_EXPO_MAXW];
+    double z[ZMAX];
     int i, j, k, inside;
     memcpy(z, s->ode_x[side], sizeof(double) * (size_t)N); /* absolute */
     memcpy(z + N, q + N, sizeof(double) * 3);
@@ -297,14 +258,10 @@ static int by_intervals(qb_sim *s, int side, const double *q, int from)
     if (from > 0) { /* the intervals before `from` passed the period's test: z there directly */
         const qbsim_expo_mode *md = &E->mode[mode_slot(s, side, z)];
         double X[QBSIM_ROWS4(NX)];
-        gemv_cols(md->xg + (size_t)from * QBSIM_ROWS4(N) * E->P, q, QBSIM_ROWS4(N), E->P, X);
+        qbsim_gemv_cols(md->xg + (size_t)from * QBSIM_ROWS4(N) * E->P, q, QBSIM_ROWS4(N), E->P, X);
         for (k = 0; k < N; ++k)
             z[k] = X[k] + md->xr[k];
-        for (i = 0; i < from; ++i) { /* w <- e^{S h} w */
-            for (k = 0; k < nw; ++k)
-                w1[k] = qbsim_dot(E->sw + k * nw, z + N, nw);
-            memcpy(z + N, w1, sizeof(double) * (size_t)nw);
-        }
+        advance_inputs(E, z, E->sw, from);
     }
     for (i = from; i < nc; ++i) { /* z: the absolute state and the inputs */
         const double t0 = T * (double)i / nc, t1 = i + 1 == nc ? T : T * (double)(i + 1) / nc;
@@ -325,8 +282,16 @@ static int by_intervals(qb_sim *s, int side, const double *q, int from)
                     return -1;
                 break;
             }
-            if (dp_interval(s, side, z, ta, tb, E->sws, 1) != 0)
-                return -1;
+            { /* the event on the exact solution (sim_expo_event.c), else Dormand-Prince from
+               * where that stopped; the inputs w go on by their own map either way */
+                double t = ta, wa[QBSIM_EXPO_MAXW];
+                memcpy(wa, z + N, sizeof(double) * (size_t)nw);
+                if ((s->run_flags & QBSIM_RUN_NO_EXACT_EVENTS) || !qbsim_expo_exact(s, side, z, &t, tb))
+                    if (dp_interval(s, side, z, t, tb, E->sws, 0) != 0)
+                        return -1;
+                memcpy(z + N, wa, sizeof(double) * (size_t)nw);
+                advance_inputs(E, z, E->sws, 1);
+            }
         }
     }
     memcpy(s->ode_x[side], z, sizeof(double) * (size_t)N);
@@ -401,7 +366,7 @@ QBSIM_KERNEL int period_core(qb_sim *s, int side, const qbsim_expo_mode *md, int
                 q[N + 3 + k] = op_input(s, E->node_j[k], E->node_v[k]);
         }
     }
-    gemv_cols(md->end, q, QBSIM_ROWS4(N), P, X1);
+    qbsim_gemv_cols(md->end, q, QBSIM_ROWS4(N), P, X1);
     for (o = 0; o < N; ++o)
         X1[o] += md->xr[o];
     if (E->n_e > 0 && !E->exact_poly) { /* the interpolation residual against the stated tolerance */
@@ -461,7 +426,7 @@ int qbsim_expo_period(qb_sim *s, int side)
         int first = n1; /* the first check interval that fails, of any event */
         memcpy(q1, q, sizeof(double) * (size_t)(N - 1));
         memcpy(q1 + N - 1, q + N, sizeof(double) * (size_t)(P - N));
-        gemv_cols(md->ev, q1, n1 * nf * 2, P - 1, G);
+        qbsim_gemv_cols(md->ev, q1, n1 * nf * 2, P - 1, G);
         for (k = 0; k < md->nev; ++k) {
             /* one pass over the points: the value's sign at each, and each interval's
              * Hermite cubic by its Bernstein control points against the margin (its own

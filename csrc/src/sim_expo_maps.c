@@ -107,13 +107,13 @@ static int side_modes(const qb_sim_params *p, int side)
  * back, so its coefficient is 0), the interval map e^{M h} (Z x Z, Z = P) and the event
  * rows over z (nev 2 Z), the kernel norms (N), the events' a and d (4 NEV) and the excursion
  * bound's rows and coordinates (NEV (N + P) + 3 N), the sub-interval map (Z x Z), the
- * states at the side's grid points over q ((NC_MAX + 1) ROWS4(N) P). */
+ * states at the side's grid points over q ((NC_MAX + 1) ROWS4(N) P), M itself (Z x Z). */
 static int64_t mode_len(const qb_sim_params *p, int side)
 {
     const int64_t N = side_states(p, side), P = side_params(p, side), nf = side_funs(p, side);
     return QBSIM_ROWS4(N) * P + (int64_t)(QBSIM_EXPO_NC_MAX + 1) * nf * 2 * (P - 1) + P * P + QBSIM_EXPO_NEV * 2 * P +
            N + 4 * QBSIM_EXPO_NEV + QBSIM_EXPO_NEV * (N + P) + 3 * N + P * P +
-           (int64_t)(QBSIM_EXPO_NC_MAX + 1) * QBSIM_ROWS4(N) * P;
+           (int64_t)(QBSIM_EXPO_NC_MAX + 1) * QBSIM_ROWS4(N) * P + P * P;
 }
 
 static int64_t side_len(const qb_sim_params *p, int side)
@@ -227,7 +227,7 @@ static void held_rhs(const qb_sim *s, int side, int c, int r, const double *X, d
  * (fun_list), oriented so that g > 0 keeps the mode (natural_modes of sim_ode.c returns the
  * held mode).  Returns how many. */
 static int event_rows(const qb_sim *s, int side, int c, int r, double a[QBSIM_EXPO_NEV][3],
-                      double d[QBSIM_EXPO_NEV])
+                      double d[QBSIM_EXPO_NEV], int em[QBSIM_EXPO_NEV], int env[QBSIM_EXPO_NEV])
 {
     const qbsim_expo_side *E = &s->expo[side];
     const qb_plant *b = &s->plant[side];
@@ -238,9 +238,13 @@ static int event_rows(const qb_sim *s, int side, int c, int r, double a[QBSIM_EX
     if (side == S && en->type != QB_ENV_NONE) {
         const double sg = c == 0 ? -1.0 : 1.0; /* off: wall - thc > 0 */
         a[k][ix[0]] = sg;
+        em[k] = MODE_CONTACT; /* onto the wall, or off it */
+        env[k] = c == 0;
         d[k++] = -sg * s->wall;
         if (c >= 1 && en->no_pull) { /* the no-pull force: >= 0 in contact, < 0 clamped */
             const double sc = c == 1 ? 1.0 : -1.0;
+            em[k] = MODE_CLAMP; /* the force reaches zero (clamped), or the clamp lets go */
+            env[k] = c == 1;
             if (en->type == QB_ENV_HUNT_CROSSLEY) { /* sign of Ke + De om */
                 a[k][ix[1]] = sc * en->damping;
                 d[k++] = sc * en->stiffness;
@@ -254,14 +258,21 @@ static int event_rows(const qb_sim *s, int side, int c, int r, double a[QBSIM_EX
     if (b->has_fric) {
         const double vc = b->p->coulomb_velocity;
         if (b->p->friction_model == QB_FRICTION_TANH) {
+            em[k] = -1; /* off the saturation: not a mode of Dormand-Prince's */
+            env[k] = 0;
             a[k][ix[2]] = r == 2 ? 1.0 : -1.0; /* sigma v - thr v_c > 0 */
             d[k++] = -E->fric_thr * vc;
-        } else if (r == 1) { /* the band: v_c - v > 0, v + v_c > 0 */
+        } else if (r == 1) { /* the band: v_c - v > 0, v + v_c > 0 (to region +1, -1) */
+            em[k] = em[k + 1] = MODE_REGION;
+            env[k] = 1;
+            env[k + 1] = -1;
             a[k][ix[2]] = -1.0;
             d[k++] = vc;
             a[k][ix[2]] = 1.0;
             d[k++] = vc;
         } else { /* +-1: sigma v - v_c > 0 (v = sigma v_c is already region sigma; kept strict) */
+            em[k] = MODE_REGION; /* back into the band */
+            env[k] = 0;
             a[k][ix[2]] = r == 2 ? 1.0 : -1.0;
             d[k++] = -vc;
         }
@@ -436,7 +447,7 @@ static int build_mode(qb_sim *s, int side, int c, int r, qbsim_expo_mode *md, do
      * accelerator leaves it to the reference rather than return what it would not */
     if (!(rho * T <= 3.3 * (double)QB_ODE_MAX_STEPS))
         return -1;
-    nev = event_rows(s, side, c, r, ea, dg);
+    nev = event_rows(s, side, c, r, ea, dg, md->em, md->env);
     for (k = 0; k < nev; ++k) /* each event function over X */
         for (i = 0; i < NX; ++i) {
             cg[k][i] = 0.0;
@@ -463,6 +474,22 @@ static int build_mode(qb_sim *s, int side, int c, int r, qbsim_expo_mode *md, do
     md->bw = md->d + QBSIM_EXPO_NEV;
     md->es = md->bw + (size_t)(QBSIM_EXPO_NEV * (N + P) + 3 * N);
     md->xg = md->es + (size_t)(Z * Z);
+    md->mz = md->xg + (size_t)(QBSIM_EXPO_NC_MAX + 1) * QBSIM_ROWS4(N) * P;
+    for (i = 0; i < Z; ++i) /* M by columns, and its series' terms over a sub-interval */
+        for (j = 0; j < Z; ++j)
+            md->mz[j * Z + i] = M[i * Z + j];
+    {
+        const double rh = fmax(rho, wl) * T / (double)(nc * QBSIM_EXPO_NSUB);
+        double term = 1.0;
+        md->kt = 0;
+        for (k = 1; k <= QBSIM_EVENT_KMAX; ++k) { /* the last kept term rh^(kt-1) / (kt-1)! <= 1e-17 */
+            term *= rh / (double)k;
+            if (term <= 1e-17) {
+                md->kt = k + 1 <= QBSIM_EVENT_KMAX ? k + 1 : 0;
+                break;
+            }
+        }
+    }
     for (k = 0; k < nev; ++k) {
         int used = 0;
         md->d[k] = dg[k];
@@ -789,6 +816,6 @@ void qbsim_expo_init(qb_sim *s)
                     fact *= (double)n;
                 E->chain[k][j] = fact * Vinv[k][j];
             }
-        E->n_acc = E->n_bound = 0;
+        E->n_acc = E->n_bound = E->n_exact = 0;
     }
 }

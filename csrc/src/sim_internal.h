@@ -94,6 +94,7 @@ typedef struct {
 #define QBSIM_EXPO_NC_MAX 32  /* and at most (a stiffer mode is not accelerated) */
 #define QBSIM_EXPO_THETA 1.0  /* rho(plant part of M) x check interval, at most */
 #define QBSIM_EXPO_NSUB 8     /* sub-intervals of a check interval where an event is */
+#define QBSIM_EVENT_KMAX 24   /* terms of the exact events' series, at most (sim_expo_event.c) */
 /* the Hermite check's margin per unit of |g0| + |g1| + |h g0'| + |h g1'|: twice the cubic's
  * interpolation error (rho h)^4 / 384 at rho h = QBSIM_EXPO_THETA */
 #define QBSIM_EXPO_MARGIN (2.0 * QBSIM_EXPO_THETA * QBSIM_EXPO_THETA * QBSIM_EXPO_THETA * QBSIM_EXPO_THETA / 384.0)
@@ -116,6 +117,10 @@ typedef struct {
     double *bw;  /* workspace, per event k at bw + k (N + P): its row over X (g = d[k] + row . X)
                   * and the excursion bound's row W over q: |g(t) - g(0)| <= W . |q| on [0, Ts] */
     int ef[2 * QBSIM_EXPO_NEV]; /* the (at most two) functionals event k reads (-1: none) */
+    double *mz;  /* workspace, Z x Z by columns: M itself (the exact events' series) */
+    int kt;      /* terms of that series over a sub-interval (0: no exact events) */
+    int em[QBSIM_EXPO_NEV], env[QBSIM_EXPO_NEV]; /* event k flips Dormand-Prince's mode em[k]
+                  * (sim_ode.c MODE_*; -1: none of its modes, tanh's saturation) to env[k] */
     const double *xr; /* the maps act on X - xr (the side's xref in contact, else zero) */
 } qbsim_expo_mode;
 typedef struct {
@@ -140,6 +145,7 @@ typedef struct {
     int64_t n_acc;   /* periods accelerated whole (counter) */
     int64_t n_split; /* periods taken interval by interval (maps and Dormand-Prince) */
     int64_t n_bound; /* periods of n_acc certified by the excursion bound alone (counter) */
+    int64_t n_exact; /* events located on the exact solution (sim_expo_event.c; counter) */
 } qbsim_expo_side;
 
 /** The whole simulation state, struct qb_sim of sim.h (opaque there; caller-owned, large
@@ -240,6 +246,54 @@ static inline void qbsim_swap_rows(double *A, double *B, int n, int r, int p)
         t = B[r * n + j];
         B[r * n + j] = B[p * n + j];
         B[p * n + j] = t;
+    }
+}
+
+/* The accelerator's kernels are inlined where their sizes are constants (sim_expo.c
+ * qbsim_expo_period's switch), so that the compiler unrolls them for the usual sides. */
+#if defined(__GNUC__)
+#define QBSIM_KERNEL static inline __attribute__((always_inline))
+#else
+#define QBSIM_KERNEL static inline
+#endif
+
+/* y = A x for A stored by columns (column j: the nr coefficients of x_j): independent sums,
+ * which the compiler vectorizes (the rows of a dot product would be one dependency chain). */
+QBSIM_KERNEL void qbsim_gemv_cols(const double *A, const double *x, int nr, int nc, double *y)
+{
+    int r = 0, j;
+    for (; r + 4 <= nr; r += 4) { /* four rows at a time: four independent sums */
+        double y0 = 0.0, y1 = 0.0, y2 = 0.0, y3 = 0.0;
+        const double *a = A + r;
+        for (j = 0; j < nc; ++j, a += nr) {
+            const double xj = x[j];
+            y0 += a[0] * xj;
+            y1 += a[1] * xj;
+            y2 += a[2] * xj;
+            y3 += a[3] * xj;
+        }
+        y[r] = y0;
+        y[r + 1] = y1;
+        y[r + 2] = y2;
+        y[r + 3] = y3;
+    }
+    if (r + 2 <= nr) { /* two rows */
+        double y0 = 0.0, y1 = 0.0;
+        const double *a = A + r;
+        for (j = 0; j < nc; ++j, a += nr) {
+            y0 += a[0] * x[j];
+            y1 += a[1] * x[j];
+        }
+        y[r] = y0;
+        y[r + 1] = y1;
+        r += 2;
+    }
+    if (r < nr) { /* the last row */
+        double y0 = 0.0;
+        const double *a = A + r;
+        for (j = 0; j < nc; ++j, a += nr)
+            y0 += a[0] * x[j];
+        y[r] = y0;
     }
 }
 
@@ -452,13 +506,15 @@ static inline void master_period(const qb_sim_linperiod *Lm, double thm, double 
 /* Flags of the internal entry points below (not part of the parameters, so not of the ABI
  * that callers fill in): QBSIM_RUN_FORCE_GENERAL never takes the RK4 fast paths (every
  * sub-step stage by stage), for the tests that compare a fast path with the general one. */
-enum { QBSIM_RUN_FORCE_GENERAL = 1u, QBSIM_RUN_NO_ACCEL = 2u, QBSIM_RUN_NO_BOUND = 4u };
+enum { QBSIM_RUN_FORCE_GENERAL = 1u, QBSIM_RUN_NO_ACCEL = 2u, QBSIM_RUN_NO_BOUND = 4u, QBSIM_RUN_NO_EXACT_EVENTS = 8u };
 /* QBSIM_RUN_NO_ACCEL: the adaptive integrator never takes its exact accelerator
  * (sim_expo.c): every period by Dormand-Prince, for the tests that compare the two.
  * QBSIM_RUN_NO_BOUND: the accelerator without its excursion bound (every period to the
  * check points), for the tests of the bound.
+ * QBSIM_RUN_NO_EXACT_EVENTS: an event's sub-interval by Dormand-Prince, not on the exact
+ * solution (sim_expo_event.c), for the tests of the exact events.
  * Flags this core knows (qbsim_run_opts refuses others with QB_EINVAL). */
-#define QBSIM_RUN_KNOWN_FLAGS 7u
+#define QBSIM_RUN_KNOWN_FLAGS 15u
 /* Set by qb_sim_init_plant (sim.h, not a flag of qbsim_run_opts): the plant alone, its
  * drive commands from qb_sim_plant_step; the sampled part reads the sensors only. */
 #define QBSIM_RUN_PLANT_ONLY 0x100u
@@ -537,6 +593,14 @@ QBSIM_INTERNAL int qbsim_expo_period(qb_sim *s, int side);
 /* sim_ode.c: Dormand-Prince over [t0, t1] of the period (from t_k) from X (NX doubles,
  * updated) in the held modes, which it flips at the events: 0, or -1 (the step budget). */
 QBSIM_INTERNAL int qbsim_ode_span(qb_sim *s, int side, double *X, double t0, double t1);
+/* Flip Dormand-Prince's mode m (MODE_*) of the held modes `mode` to nv at the state X, as
+ * its event handling does (sim_ode.c). */
+QBSIM_INTERNAL void qbsim_flip_mode(const qb_sim *s, int side, int *mode, int m, int nv, const double *X);
+/* The accelerator's mode slot of the side's held modes at z (sim_expo.c). */
+QBSIM_INTERNAL int qbsim_expo_slot(const qb_sim *s, int side, const double *z);
+/* The exact events of a sub-interval [*t, tb] from z (sim_expo_event.c): 1 when z is the
+ * state at tb, 0 when Dormand-Prince must take [*t, tb] from z (*t, z: as far as it got). */
+QBSIM_INTERNAL int qbsim_expo_exact(qb_sim *s, int side, double *z, double *t, double tb);
 /* sim_ode.c: the adaptive integrator's initial state and modes (after the plant blocks). */
 QBSIM_INTERNAL void qbsim_adaptive_init(qb_sim *s);
 /* sim_ode.c: both sides over the period, Dormand-Prince 5(4) with events; QB_OK or

@@ -466,6 +466,11 @@ static int dp_span(qb_sim *s, int side, double *Xio, double t0, double T)
     return rc;
 }
 
+void qbsim_flip_mode(const qb_sim *s, int side, int *mode, int m, int nv, const double *X)
+{
+    flip(s, side, mode, m, nv, X);
+}
+
 int qbsim_ode_span(qb_sim *s, int side, double *X, double t0, double t1)
 {
     return dp_span(s, side, X, t0, t1);

@@ -14,7 +14,7 @@
 
 #define N_SAMPLES 1003 /* not a multiple of log_every = 10: three trailing unlogged periods */
 #define MAX_ROWS 1003
-#define WORK_LEN 16384
+#define WORK_LEN 32768
 
 static double work[WORK_LEN];
 static double whole[QB_LOG_N_SIGNALS * MAX_ROWS], chunked[QB_LOG_N_SIGNALS * MAX_ROWS];

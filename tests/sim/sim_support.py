@@ -53,6 +53,9 @@ RUN_NO_ACCEL = 2
 #: csrc/src/sim_internal.h QBSIM_RUN_NO_BOUND: the accelerator without its excursion bound
 #: (every period to its check points).
 RUN_NO_BOUND = 4
+#: csrc/src/sim_internal.h QBSIM_RUN_NO_EXACT_EVENTS: an event's sub-interval by Dormand-Prince
+#: instead of on the exact solution (sim_expo_event.c).
+RUN_NO_EXACT_EVENTS = 8
 
 
 def run_opts(p, flags=0):

@@ -30,7 +30,7 @@ from qbilateral.experiments.scenarios import load_experiment
 from qbilateral.sim import ScenarioConfig, build_params, design_for
 from qbilateral.sim import _native as N
 
-from sim_support import RUN_NO_ACCEL, RUN_NO_BOUND, native, run_opts  # noqa: F401 (fixture)
+from sim_support import RUN_NO_ACCEL, RUN_NO_BOUND, RUN_NO_EXACT_EVENTS, native, run_opts  # noqa: F401 (fixture)
 
 RTOL, ATOL = 1e-10, 1e-12  # the tolerance compared at
 REF = {"rtol": 1e-12, "atol": 1e-14}  # the converged reference (Dormand-Prince alone)
@@ -95,7 +95,7 @@ def _run(doc, flags=0, **timing):
     rc, rows, out, st = run_opts(p, flags)
     assert rc == N.QB_OK, rc
     res = dict(zip(N.signal_names(), out))
-    names = ("general", "steps", "rejected", "events", "accelerated", "bounded")
+    names = ("general", "steps", "rejected", "events", "accelerated", "bounded", "exact_events")
     return res, {k: (st[2 * j], st[2 * j + 1]) for j, k in enumerate(names)}, int(p.n_samples)
 
 
@@ -164,6 +164,33 @@ def test_the_excursion_bound_takes_what_the_check_points_take(native, model, env
             assert st["bounded"][side] >= 0.5 * st["accelerated"][side], st
         else:  # no event function: nothing to bound
             assert st["bounded"][side] == 0, st
+
+
+@pytest.mark.parametrize("model,env,friction", CASES, ids=[f"{m}-{e}-{f}" for m, e, f in CASES])
+def test_events_on_the_exact_solution_agree_with_dormand_prince(native, model, env, friction):
+    """The events of an accelerated check interval located on the exact solution
+    (sim_expo_event.c: the held mode's Taylor series over the sub-interval, the earliest root
+    of its event polynomials, the mode flipped there as Dormand-Prince flips it) against the
+    same sub-intervals by Dormand-Prince (QBSIM_RUN_NO_EXACT_EVENTS), both against the
+    converged reference: the same events; the exact run within the Dormand-Prince run's own
+    error (x2, + FLOOR) of the reference; and every event of a linear mode's sub-interval
+    taken exactly (where every mode of the side is linear -- its friction saturated-linear
+    or none, a Kelvin-Voigt wall on the rigid slave -- at least 90 % of its events; none with
+    the flag; the tanh band, the Hunt-Crossley contact and the two-inertia slave's stiff
+    contact stay with Dormand-Prince)."""
+    doc = _case(model, env, friction, CASES.index((model, env, friction)))
+    ref, _, _ = _run(doc, RUN_NO_ACCEL, **REF)
+    ex, st, _ = _run(doc, 0, rtol=RTOL, atol=ATOL)
+    dp, st_dp, _ = _run(doc, RUN_NO_EXACT_EVENTS, rtol=RTOL, atol=ATOL)
+    assert st_dp["exact_events"] == (0, 0)  # the flag disables them
+    assert st["events"] == st_dp["events"], (st, st_dp)
+    _agree(ex, dp, ref)
+    slave_linear = model == "rigid" and env in ("none", "kv", "kv_nopull") and friction != "tanh"
+    linear_events = (friction == "linear_saturated", slave_linear)
+    for side in (0, 1):
+        assert st["exact_events"][side] <= st["events"][side]
+        if linear_events[side] and st["events"][side] >= 5:  # measured: 97-100 %
+            assert st["exact_events"][side] >= 0.9 * st["events"][side], st
 
 
 def test_gravity_term_is_not_accelerated(native):

@@ -11,7 +11,7 @@ import pytest
 from sim_support import CSRC, build_c, build_prng_driver, c_normals, cc  # noqa: F401 (fixture)
 
 #: The sources of the simulator (ss.c is the controller block it reuses).
-SIM_SOURCES = ["prng.c", "actuator.c", "sensors.c", "observer.c", "signal.c", "channel.c", "sim.c", "sim_rk4.c", "sim_linear.c", "sim_pwl.c", "sim_grid.c", "sim_ode.c", "expm.c", "sim_expo.c", "sim_expo_maps.c", "sim_expo_bound.c", "plant.c", "ss_filter.c", "ss.c", "sim_abi.c"]
+SIM_SOURCES = ["prng.c", "actuator.c", "sensors.c", "observer.c", "signal.c", "channel.c", "sim.c", "sim_rk4.c", "sim_linear.c", "sim_pwl.c", "sim_grid.c", "sim_ode.c", "expm.c", "sim_expo.c", "sim_expo_maps.c", "sim_expo_bound.c", "sim_expo_event.c", "plant.c", "ss_filter.c", "ss.c", "sim_abi.c"]
 WRAP = ["-Wl,--wrap=malloc,--wrap=calloc,--wrap=realloc,--wrap=free"]
 
 

@@ -60,7 +60,7 @@ def test_qb_sim_is_opaque_and_its_storage_holds_it(cc, native, tmp_path):
     assert 0 < native.qb_sim_state_size() <= storage
 
 
-@pytest.mark.parametrize("name", ["sim.c", "sim_linear.c", "sim_pwl.c", "sim_grid.c", "sim_rk4.c", "sim_ode.c", "sim_expo.c", "sim_expo_maps.c", "sim_expo_bound.c"])
+@pytest.mark.parametrize("name", ["sim.c", "sim_linear.c", "sim_pwl.c", "sim_grid.c", "sim_rk4.c", "sim_ode.c", "sim_expo.c", "sim_expo_maps.c", "sim_expo_bound.c", "sim_expo_event.c"])
 def test_fast_path_is_named_not_numbered(name):
     code = _code(CSRC / "src" / name)
     bare = re.findall(r"\bfast\s*(?:==|!=|>=|<=|>|<|=)\s*\d", code) + re.findall(r"!\s*s->fast\b", code)

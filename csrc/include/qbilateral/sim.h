@@ -194,8 +194,10 @@ int qb_sim_run_counted(const qb_sim_params *p, double *work, int64_t work_len, d
  *  sim_ode.c), then the sample periods its exact accelerator integrated whole, without
  *  Dormand-Prince steps (master, slave; a linear held mode certified not to change in the
  *  period, sim_expo.c), then how many of those its excursion bound certified alone, without
- *  check points (master, slave).  For tests and benchmarks. */
-#define QB_SIM_N_STATS 12
+ *  check points (master, slave), then the events of those counted that the accelerator
+ *  located on the exact solution, without Dormand-Prince (master, slave;
+ *  sim_expo_event.c).  For tests and benchmarks. */
+#define QB_SIM_N_STATS 14
 int qb_sim_run_stats(const qb_sim_params *p, double *work, int64_t work_len, double *out,
                      int64_t n_rows, int64_t *rows_done, int64_t *stats);
 /*

@@ -59,7 +59,7 @@ FRICTION = {"tanh": 0, "linear_saturated": 1}  # QB_FRICTION_* (rotor.h)
 MAX_SINES = 16
 #: plant.h: largest state count of a plant block, and the counters of qb_sim_run_stats.
 PLANT_MAX_STATES = 12
-N_STATS = 12
+N_STATS = 14
 
 _P = POINTER(c_double)
 

@@ -340,19 +340,21 @@ def run_stats(config, design=None, *, signals=None) -> tuple:
     -------
     (dict, dict)
         The logged signals (``signals`` as in :func:`simulate`), and ``{"general": (m, s), "steps": (m, s), "rejected": (m, s),
-        "events": (m, s), "accelerated": (m, s), "bounded": (m, s)}``: RK4 sub-steps of the stage-by-stage path, and for
+        "events": (m, s), "accelerated": (m, s), "bounded": (m, s), "exact_events": (m, s)}``: RK4 sub-steps of the
+        stage-by-stage path, and for
         ``timing.integrator = "adaptive"`` the steps tried (Dormand-Prince's and the exact
         accelerator's: a period or a check interval by its maps is one step), rejected and
         the events located (wall crossings, no-pull force zeros, friction region changes,
         and the joins of the operator's input that were made step ends), and the sample
         periods its exact accelerator took whole (a linear held mode certified not to
-        change; no Dormand-Prince step), and how many of those its excursion bound
-        certified alone (no check points), master and slave.
+        change; no Dormand-Prince step), how many of those its excursion bound
+        certified alone (no check points), and how many of the events the accelerator
+        located on the exact solution (no Dormand-Prince step), master and slave.
     """
     stats = (ctypes.c_int64 * N.N_STATS)()
     res = _run(config, design, stats, signals)
     v = list(stats)
-    names = ("general", "steps", "rejected", "events", "accelerated", "bounded")
+    names = ("general", "steps", "rejected", "events", "accelerated", "bounded", "exact_events")
     return res, {k: (v[2 * j], v[2 * j + 1]) for j, k in enumerate(names)}
 
 
