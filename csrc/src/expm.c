@@ -268,3 +268,45 @@ int qbsim_expm(int n, const double *A0, double *E)
             return -1;
     return 0;
 }
+
+/* An upper bound of the spectral radius of the Z x Z matrix M: ||M^k||_1^(1/k), k = 2^8,
+ * by repeated squaring with renormalization (>= rho for every k; -> rho: a non-normal M's
+ * condition kappa inflates it by kappa^(1/k), 1.07 for kappa = 1e8). */
+double qbsim_spectral_bound(int Z, const double *M)
+{
+    double B[NM * NM], C[NM * NM], logn = 0.0, nrm = 0.0;
+    int it, i, j;
+    memcpy(B, M, sizeof(double) * (size_t)(Z * Z));
+    for (it = 0; it <= 8; ++it) {
+        nrm = 0.0;
+        for (j = 0; j < Z; ++j) {
+            double cs = 0.0;
+            for (i = 0; i < Z; ++i)
+                cs += fabs(B[i * Z + j]);
+            nrm = fmax(nrm, cs);
+        }
+        if (!(nrm > 0.0))
+            return 0.0; /* nilpotent */
+        logn += log(nrm) / (double)(1 << it); /* ||M^(2^it)|| = exp(2^it logn) */
+        for (i = 0; i < Z * Z; ++i)
+            B[i] /= nrm;
+        if (it == 8)
+            break;
+        qbsim_matmul(Z, B, B, C);
+        memcpy(B, C, sizeof(double) * (size_t)(Z * Z));
+    }
+    /* after the loop: ||M^(2^8)||^(1/2^8) = exp(logn) with the renormalizations folded */
+    return exp(logn);
+}
+
+/* A (n x n) by rows -> by columns, in place. */
+void qbsim_transpose(int n, double *A)
+{
+    int i, j;
+    for (i = 0; i < n; ++i)
+        for (j = i + 1; j < n; ++j) {
+            const double t = A[i * n + j];
+            A[i * n + j] = A[j * n + i];
+            A[j * n + i] = t;
+        }
+}

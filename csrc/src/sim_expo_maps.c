@@ -282,48 +282,6 @@ static int event_rows(const qb_sim *s, int side, int c, int r, double a[QBSIM_EX
 
 /* ------------------------------------------------------------- init ---- */
 
-/* An upper bound of the spectral radius of the Z x Z matrix M: ||M^k||_1^(1/k), k = 2^8,
- * by repeated squaring with renormalization (>= rho for every k; -> rho: a non-normal M's
- * condition kappa inflates it by kappa^(1/k), 1.07 for kappa = 1e8). */
-static double spectral_bound(int Z, const double *M)
-{
-    double B[ZMAX * ZMAX], C[ZMAX * ZMAX], logn = 0.0, nrm = 0.0;
-    int it, i, j;
-    memcpy(B, M, sizeof(double) * (size_t)(Z * Z));
-    for (it = 0; it <= 8; ++it) {
-        nrm = 0.0;
-        for (j = 0; j < Z; ++j) {
-            double cs = 0.0;
-            for (i = 0; i < Z; ++i)
-                cs += fabs(B[i * Z + j]);
-            nrm = fmax(nrm, cs);
-        }
-        if (!(nrm > 0.0))
-            return 0.0; /* nilpotent */
-        logn += log(nrm) / (double)(1 << it); /* ||M^(2^it)|| = exp(2^it logn) */
-        for (i = 0; i < Z * Z; ++i)
-            B[i] /= nrm;
-        if (it == 8)
-            break;
-        qbsim_matmul(Z, B, B, C);
-        memcpy(B, C, sizeof(double) * (size_t)(Z * Z));
-    }
-    /* after the loop: ||M^(2^8)||^(1/2^8) = exp(logn) with the renormalizations folded */
-    return exp(logn);
-}
-
-/* A (n x n) by rows -> by columns, in place. */
-static void transpose(int n, double *A)
-{
-    int i, j;
-    for (i = 0; i < n; ++i)
-        for (j = i + 1; j < n; ++j) {
-            const double t = A[i * n + j];
-            A[i * n + j] = A[j * n + i];
-            A[j * n + i] = t;
-        }
-}
-
 /* Solve the 6 x 6 Vandermonde system of the nodes: Vinv[n][j], c_n = sum_j Vinv[n][j] e_j. */
 static int vandermonde_inverse(const double *v, double Vinv[QBSIM_EXPO_NODES][QBSIM_EXPO_NODES])
 {
@@ -437,7 +395,7 @@ static int build_mode(qb_sim *s, int side, int c, int r, qbsim_expo_mode *md, do
                     Mp[a2 * (Z - 1) + l++] = M[i * Z + j];
             ++a2;
         }
-        rho_p = spectral_bound(Z - 1, Mp);
+        rho_p = qbsim_spectral_bound(Z - 1, Mp);
     }
     /* M is block triangular in the filter (it does not act back): its eigenvalues are the
      * plant part's and -w_filter */
@@ -627,8 +585,8 @@ static int build_mode(qb_sim *s, int side, int c, int r, qbsim_expo_mode *md, do
                 }
         }
     }
-    transpose(Z, md->eh); /* by columns for the period (built by rows: the check points above) */
-    transpose(Z, md->es);
+    qbsim_transpose(Z, md->eh); /* by columns for the period (built by rows: the check points above) */
+    qbsim_transpose(Z, md->es);
     /* the trapezoid's error on |K|: at most a factor; take twice the sum */
     for (i = 0; i < N; ++i)
         md->knorm[i] *= 2.0;

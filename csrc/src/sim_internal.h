@@ -574,6 +574,10 @@ QBSIM_INTERNAL int qbsim_expm(int n, const double *A, double *E);
  * accelerator's maps at init. */
 QBSIM_INTERNAL void qbsim_matmul(int n, const double *A, const double *B, double *C);
 QBSIM_INTERNAL int qbsim_solve(int n, double *P, double *Q);
+/* expm.c: an upper bound of the spectral radius of the Z x Z row-major M (Z <=
+ * QBSIM_EXPM_MAX), ||M^k||_1^(1/k) at k = 2^8; and A (n x n) by rows -> by columns in place. */
+QBSIM_INTERNAL double qbsim_spectral_bound(int Z, const double *M);
+QBSIM_INTERNAL void qbsim_transpose(int n, double *A);
 /* sim_expo.c: the workspace doubles of the accelerator's maps (0 unless adaptive). */
 QBSIM_INTERNAL int64_t qbsim_expo_len(const qb_sim_params *p);
 /* sim_expo.c: build the accelerator's maps (after qbsim_adaptive_init). */
