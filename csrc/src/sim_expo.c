@@ -305,17 +305,19 @@ static inline int hermite_clear(double g0, double m0, double g1, double m1, doub
     return hermite_min_clear(g0, m0, g1, m1, margin);
 }
 
-/* 1 when no event function of the mode can reach zero in the period: g_k(0) > W_k . |qt|
- * for every k (the excursion bound: sim_expo_bound.c qbsim_expo_bound_rows, with qt, q about the
- * equilibrium of the period's constant inputs), beyond the rounding of g_k(0) and of qt.
- * The usual period, away from the wall and from the friction's bounds, is certified by
- * this alone: about nev (N + P) products instead of the check points' (nc + 1) 2 nf (P - 1)
- * and their Hermite tests. */
-QBSIM_KERNEL int excursion_clear(const qbsim_expo_mode *md, int N, int P, int ne, const double *X, const double *q)
+/* The events (bit k: event k) that the excursion bound leaves open: those without
+ * g_k(0) > W_k . |qt| (sim_expo_bound.c qbsim_expo_bound_rows, with qt, q about the
+ * equilibrium of the period's constant inputs, beyond the rounding of g_k(0) and of qt).
+ * An event it clears cannot reach zero in the period.  The usual period, away from the wall
+ * and from the friction's bounds, is certified by this alone: about nev (N + P) products
+ * instead of the check points' (nc + 1) 2 nf (P - 1) and their Hermite tests; else only
+ * the open events go to the check points. */
+QBSIM_KERNEL unsigned excursion_open(const qbsim_expo_mode *md, int N, int P, int ne, const double *X, const double *q)
 {
     const double *K = md->bw + (size_t)(QBSIM_EXPO_NEV * (N + P));
     const double e0 = ne > 0 ? q[N + 3] : 0.0;
     double qt[NX + 3 + QBSIM_EXPO_NODES], xs[NX];
+    unsigned open = 0u;
     int k, j;
     for (j = 0; j < N; ++j) { /* xi = (X0 - X_ref) - K (1, u, e_0), and its rounding's scale */
         const double kq = K[j] + (K[N + j] * q[N + 1] + K[2 * N + j] * e0);
@@ -334,14 +336,14 @@ QBSIM_KERNEL int excursion_clear(const qbsim_expo_mode *md, int N, int P, int ne
         for (j = 0; j < P; ++j)
             b += W[j] * fabs(qt[j]);
         if (!(g0 > b + 16.0 * DBL_EPSILON * scale))
-            return 0;
+            open |= 1u << k;
     }
-    return 1;
+    return open;
 }
 
 /* The period's end state X1 (QBSIM_ROWS4(N)) and its q by the held mode's maps, and the
- * excursion bound: 1 (X1 certified by the bound alone), 0 (X1 finite, the check points
- * decide), -1 (not this way: the input's residual or a non-finite X1). */
+ * excursion bound: the events it leaves open (bit k: event k; 0: X1 certified, or no event
+ * function), -1 (not this way: the input's residual or a non-finite X1). */
 QBSIM_KERNEL int period_core(qb_sim *s, int side, const qbsim_expo_mode *md, int N, int P, double *q, double *X1)
 {
     qbsim_expo_side *E = &s->expo[side];
@@ -388,7 +390,11 @@ QBSIM_KERNEL int period_core(qb_sim *s, int side, const qbsim_expo_mode *md, int
     for (o = 0; o < N; ++o)
         if (!(fabs(X1[o]) < HUGE_VAL))
             return -1;
-    return md->nc > 0 && !(s->run_flags & QBSIM_RUN_NO_BOUND) && excursion_clear(md, N, P, E->n_e, s->ode_x[side], q);
+    if (md->nc == 0) /* no event function */
+        return 0;
+    if (s->run_flags & QBSIM_RUN_NO_BOUND)
+        return (int)((1u << md->nev) - 1u);
+    return (int)excursion_open(md, N, P, E->n_e, s->ode_x[side], q);
 }
 
 int qbsim_expo_period(qb_sim *s, int side)
@@ -414,19 +420,27 @@ int qbsim_expo_period(qb_sim *s, int side)
     }
     if (r < 0)
         return 0;
-    if (r > 0) {
-        ++E->n_bound;
-    } else if (md->nc > 0) {
-        /* every functional's value and slope at the check points in one pass of
-         * independent sums (rows of G: functional f's values at G + 2 f n1, its slopes at
-         * G + (2 f + 1) n1), then each event function's test in one pass over the points */
+    if (r == 0) {
+        if (md->nc > 0)
+            ++E->n_bound;
+    } else {
+        /* the value and slope at the check points of each functional an open event reads,
+         * in one pass of independent sums (rows of G: functional f's values at G + 2 f n1,
+         * its slopes at G + (2 f + 1) n1), then each open event's test in one pass over the
+         * points (the events the bound cleared cannot change) */
         enum { NP = QBSIM_EXPO_NC_MAX + 1 };
         double G[NP * 3 * 2], q1[NX + 2 + QBSIM_EXPO_NODES];
         const int nf = E->nf, n1 = md->nc + 1;
         int first = n1; /* the first check interval that fails, of any event */
+        unsigned fun = 0u; /* the functionals the open events read */
         memcpy(q1, q, sizeof(double) * (size_t)(N - 1));
         memcpy(q1 + N - 1, q + N, sizeof(double) * (size_t)(P - N));
-        qbsim_gemv_cols(md->ev, q1, n1 * nf * 2, P - 1, G);
+        for (k = 0; k < md->nev; ++k)
+            if ((r >> k) & 1)
+                fun |= (1u << md->ef[2 * k]) | (md->ef[2 * k + 1] >= 0 ? 1u << md->ef[2 * k + 1] : 0u);
+        for (i = 0; i < nf; ++i) /* functional i's rows (values, then slopes) */
+            if ((fun >> i) & 1)
+                qbsim_gemv_cols_ld(md->ev + 2 * i * n1, n1 * nf * 2, q1, 2 * n1, P - 1, G + 2 * i * n1);
         for (k = 0; k < md->nev; ++k) {
             /* one pass over the points: the value's sign at each, and each interval's
              * Hermite cubic by its Bernstein control points against the margin (its own
@@ -439,7 +453,7 @@ int qbsim_expo_period(qb_sim *s, int side)
             const double *gv0 = G + 2 * f0 * n1, *gs0 = gv0 + n1;
             const double *gv1 = f1 >= 0 ? G + 2 * f1 * n1 : gv0, *gs1 = gv1 + n1;
             double gp = 0.0, mp = 0.0, sp = 0.0;
-            int bad = 0;
+            int bad = !((r >> k) & 1) ? -1 : 0; /* -1: cleared by the bound */
             for (i = 0; i < n1 && i <= first && !bad; ++i) {
                 const double gi = d0 + (a0 * gv0[i] + a1 * gv1[i]);
                 const double mi = a0 * gs0[i] + a1 * gs1[i];
@@ -454,7 +468,7 @@ int qbsim_expo_period(qb_sim *s, int side)
                 mp = mi;
                 sp = si;
             }
-            if (bad) /* point i - 1 failed, or the interval that ends there */
+            if (bad > 0) /* point i - 1 failed, or the interval that ends there */
                 first = i - 1 > 0 ? i - 2 : 0;
         }
         if (first < n1) { /* the first interval that failed, of any event: from there on */

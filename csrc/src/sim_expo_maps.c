@@ -563,18 +563,25 @@ static int build_mode(qb_sim *s, int side, int c, int r, qbsim_expo_mode *md, do
     }
     if (nev > 0 && qbsim_expo_bound_rows(md, N, P, ne, T, M, Tq, cg) != 0)
         return -1;
-    { /* the states at the side's grid points: e^{M t_j} = (e^{M h})^j, rows 0..N-1, times Tq */
+    { /* the states at the side's grid points: rows 0..N-1 of e^{M t_j} = (e^{M h})^j (each
+       * row of a product is its row times the right factor: the rows alone go on), times Tq */
         const int N4 = QBSIM_ROWS4(N);
-        double Ej[ZMAX * ZMAX], Ek[ZMAX * ZMAX];
+        double Ej[NX * ZMAX], Ek[NX * ZMAX];
         int jp;
         memset(Ej, 0, sizeof Ej);
-        for (i = 0; i < Z; ++i)
+        for (i = 0; i < N; ++i)
             Ej[i * Z + i] = 1.0;
         for (jp = 0; jp <= nc; ++jp) {
             double *blk = md->xg + (size_t)jp * N4 * P;
             if (jp > 0) {
-                qbsim_matmul(Z, Ej, md->eh, Ek);
-                memcpy(Ej, Ek, sizeof(double) * (size_t)(Z * Z));
+                for (i = 0; i < N; ++i) /* Ek = Ej e^{M h}, by rows */
+                    for (j = 0; j < Z; ++j) {
+                        double acc = 0.0;
+                        for (l = 0; l < Z; ++l)
+                            acc += Ej[i * Z + l] * md->eh[l * Z + j];
+                        Ek[i * Z + j] = acc;
+                    }
+                memcpy(Ej, Ek, sizeof(double) * (size_t)(N * Z));
             }
             for (i = 0; i < N4; ++i)
                 for (j = 0; j < P; ++j) {

@@ -259,13 +259,13 @@ static inline void qbsim_swap_rows(double *A, double *B, int n, int r, int p)
 
 /* y = A x for A stored by columns (column j: the nr coefficients of x_j): independent sums,
  * which the compiler vectorizes (the rows of a dot product would be one dependency chain). */
-QBSIM_KERNEL void qbsim_gemv_cols(const double *A, const double *x, int nr, int nc, double *y)
+QBSIM_KERNEL void qbsim_gemv_cols_ld(const double *A, int lda, const double *x, int nr, int nc, double *y)
 {
     int r = 0, j;
     for (; r + 4 <= nr; r += 4) { /* four rows at a time: four independent sums */
         double y0 = 0.0, y1 = 0.0, y2 = 0.0, y3 = 0.0;
         const double *a = A + r;
-        for (j = 0; j < nc; ++j, a += nr) {
+        for (j = 0; j < nc; ++j, a += lda) {
             const double xj = x[j];
             y0 += a[0] * xj;
             y1 += a[1] * xj;
@@ -280,7 +280,7 @@ QBSIM_KERNEL void qbsim_gemv_cols(const double *A, const double *x, int nr, int 
     if (r + 2 <= nr) { /* two rows */
         double y0 = 0.0, y1 = 0.0;
         const double *a = A + r;
-        for (j = 0; j < nc; ++j, a += nr) {
+        for (j = 0; j < nc; ++j, a += lda) {
             y0 += a[0] * x[j];
             y1 += a[1] * x[j];
         }
@@ -291,10 +291,16 @@ QBSIM_KERNEL void qbsim_gemv_cols(const double *A, const double *x, int nr, int 
     if (r < nr) { /* the last row */
         double y0 = 0.0;
         const double *a = A + r;
-        for (j = 0; j < nc; ++j, a += nr)
+        for (j = 0; j < nc; ++j, a += lda)
             y0 += a[0] * x[j];
         y[r] = y0;
     }
+}
+
+/* The same with the leading dimension nr (A exactly nr rows by columns). */
+QBSIM_KERNEL void qbsim_gemv_cols(const double *A, const double *x, int nr, int nc, double *y)
+{
+    qbsim_gemv_cols_ld(A, nr, x, nr, nc, y);
 }
 
 /* a . b over n entries (sim_expo.c, sim_expo_maps.c) */
