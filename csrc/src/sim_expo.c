@@ -168,13 +168,22 @@ static int mode_slot(const qb_sim *s, int side, const double *X)
  * the period's): 1 (z advanced), else 0 (z unchanged), and then *inside = 1 when z is in a
  * linear mode's region (every g > 0 there: the event, if any, lies ahead), 0 when not (a
  * non-linear mode, or tanh off its saturation: Dormand-Prince's ground). */
-static int map_interval(qb_sim *s, int side, double *z, int sub, int *inside)
+/* The event functions' values at the current z, kept from the interval that ended there
+ * (its end values are the next interval's start values: half of the test's products). */
+typedef struct {
+    int slot;                     /* the mode slot they belong to (-1: none kept) */
+    double g[QBSIM_EXPO_NEV];     /* g_k(z) */
+    double d[QBSIM_EXPO_NEV];     /* h g_k'(z), h the check interval */
+} event_values;
+
+static int map_interval(qb_sim *s, int side, double *z, int sub, int *inside, event_values *ev)
 {
     const qbsim_expo_side *E = &s->expo[side];
-    const int N = E->N, Z = E->P;
-    const qbsim_expo_mode *md = &E->mode[mode_slot(s, side, z)];
+    const int N = E->N, Z = E->P, slot = mode_slot(s, side, z);
+    const qbsim_expo_mode *md = &E->mode[slot];
     const double *map = sub ? md->es : md->eh, sl = sub ? 1.0 / QBSIM_EXPO_NSUB : 1.0; /* (exact) */
-    double zs[ZMAX], z1[ZMAX]; /* the mode's coordinates: X - X_ref */
+    double zs[ZMAX], z1[ZMAX], g1s[QBSIM_EXPO_NEV], d1s[QBSIM_EXPO_NEV]; /* zs: X - X_ref */
+    const int kept = ev->slot == slot;
     int o, k, ok = md->ok;
     *inside = ok;
     if (!ok)
@@ -183,14 +192,21 @@ static int map_interval(qb_sim *s, int side, double *z, int sub, int *inside)
     for (o = 0; o < N; ++o)
         zs[o] -= md->xr[o];
     qbsim_gemv_cols(map, zs, Z, Z, z1);
-    for (k = 0; k < md->nev && ok; ++k) { /* the slope rows are h g' of the check interval */
+    for (k = 0; k < md->nev; ++k) { /* the slope rows are h g' of the check interval */
         const double *rg = md->gz + 2 * k * Z, *rd = rg + Z;
-        const double g0 = qbsim_dot(rg, zs, Z), m0 = sl * qbsim_dot(rd, zs, Z);
-        const double g1 = qbsim_dot(rg, z1, Z), m1 = sl * qbsim_dot(rd, z1, Z);
-        *inside &= g0 > 0.0;
-        ok = g0 > 0.0 && g1 > 0.0 &&
-             hermite_clear(g0, m0, g1, m1, QBSIM_EXPO_MARGIN * (fabs(g0) + fabs(g1) + fabs(m0) + fabs(m1)));
+        if (!kept) {
+            ev->g[k] = qbsim_dot(rg, zs, Z);
+            ev->d[k] = qbsim_dot(rd, zs, Z);
+        }
+        *inside &= ev->g[k] > 0.0;
+        if (ok) {
+            const double g0 = ev->g[k], m0 = sl * ev->d[k];
+            const double g1 = g1s[k] = qbsim_dot(rg, z1, Z), m1 = sl * (d1s[k] = qbsim_dot(rd, z1, Z));
+            ok = g0 > 0.0 && g1 > 0.0 &&
+                 hermite_clear(g0, m0, g1, m1, QBSIM_EXPO_MARGIN * (fabs(g0) + fabs(g1) + fabs(m0) + fabs(m1)));
+        }
     }
+    ev->slot = slot; /* the values at z, kept if z stays */
     for (o = 0; o < N && ok; ++o)
         ok = fabs(z1[o]) < HUGE_VAL;
     if (!ok)
@@ -198,6 +214,8 @@ static int map_interval(qb_sim *s, int side, double *z, int sub, int *inside)
     for (o = 0; o < N; ++o)
         z1[o] += md->xr[o];
     memcpy(z, z1, sizeof(double) * (size_t)Z);
+    memcpy(ev->g, g1s, sizeof g1s); /* ... and the end's for the next interval */
+    memcpy(ev->d, d1s, sizeof d1s);
     ++s->n_ode[side][0]; /* one exact step of the interval */
     return 1;
 }
@@ -250,7 +268,9 @@ static int by_intervals(qb_sim *s, int side, const double *q, int from)
     const int N = E->N, nw = E->P - N, nc = E->nc;
     const double T = s->p->ts;
     double z[ZMAX];
+    event_values ev; /* kept while only the maps move z */
     int i, j, k, inside;
+    ev.slot = -1;
     memcpy(z, s->ode_x[side], sizeof(double) * (size_t)N); /* absolute */
     memcpy(z + N, q + N, sizeof(double) * 3);
     for (k = 0; k < nw - 3; ++k)
@@ -265,9 +285,10 @@ static int by_intervals(qb_sim *s, int side, const double *q, int from)
     }
     for (i = from; i < nc; ++i) { /* z: the absolute state and the inputs */
         const double t0 = T * (double)i / nc, t1 = i + 1 == nc ? T : T * (double)(i + 1) / nc;
-        if (map_interval(s, side, z, 0, &inside))
+        if (map_interval(s, side, z, 0, &inside, &ev))
             continue;
         if (!inside) {
+            ev.slot = -1;
             if (dp_interval(s, side, z, t0, t1, E->sw, 1) != 0)
                 return -1;
             continue;
@@ -275,8 +296,9 @@ static int by_intervals(qb_sim *s, int side, const double *q, int from)
         for (j = 0; j < QBSIM_EXPO_NSUB; ++j) {
             const double ta = t0 + (t1 - t0) * (double)j / QBSIM_EXPO_NSUB;
             const double tb = j + 1 == QBSIM_EXPO_NSUB ? t1 : t0 + (t1 - t0) * (double)(j + 1) / QBSIM_EXPO_NSUB;
-            if (map_interval(s, side, z, 1, &inside))
+            if (map_interval(s, side, z, 1, &inside, &ev))
                 continue;
+            ev.slot = -1; /* z moves by other means from here */
             if (!inside) { /* Dormand-Prince's ground: the rest at once */
                 if (dp_interval(s, side, z, ta, t1, E->sws, QBSIM_EXPO_NSUB - j) != 0)
                     return -1;
