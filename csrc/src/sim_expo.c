@@ -277,8 +277,8 @@ static int by_intervals(qb_sim *s, int side, const double *q, int from)
         z[N + 3 + k] = qbsim_dot(E->chain[k], q + N + 3, QBSIM_EXPO_NODES);
     if (from > 0) { /* the intervals before `from` passed the period's test: z there directly */
         const qbsim_expo_mode *md = &E->mode[mode_slot(s, side, z)];
-        double X[QBSIM_ROWS4(NX)];
-        qbsim_gemv_cols(md->xg + (size_t)from * QBSIM_ROWS4(N) * E->P, q, QBSIM_ROWS4(N), E->P, X);
+        double X[NX];
+        qbsim_gemv_cols(md->xg + (size_t)from * N * E->P, q, N, E->P, X);
         for (k = 0; k < N; ++k)
             z[k] = X[k] + md->xr[k];
         advance_inputs(E, z, E->sw, from);
@@ -350,20 +350,25 @@ QBSIM_KERNEL unsigned excursion_open(const qbsim_expo_mode *md, int N, int P, in
         qt[j] = j > N + 3 ? q[j] - e0 : q[j];
     for (k = 0; k < md->nev; ++k) {
         const double *row = md->bw + (size_t)(k * (N + P)), *W = row + N;
-        double g0 = md->d[k], scale = fabs(md->d[k]), b = 0.0;
+        double g0 = md->d[k], scale = fabs(md->d[k]), b = 0.0, b1 = 0.0;
         for (j = 0; j < N; ++j) {
             g0 += row[j] * X[j];
             scale += fabs(row[j] * X[j]) + W[j] * xs[j];
         }
-        for (j = 0; j < P; ++j)
+        for (j = 0; j + 2 <= P; j += 2) { /* in two halves (two dependency chains) */
             b += W[j] * fabs(qt[j]);
+            b1 += W[j + 1] * fabs(qt[j + 1]);
+        }
+        if (j < P)
+            b += W[j] * fabs(qt[j]);
+        b += b1;
         if (!(g0 > b + 16.0 * DBL_EPSILON * scale))
             open |= 1u << k;
     }
     return open;
 }
 
-/* The period's end state X1 (QBSIM_ROWS4(N)) and its q by the held mode's maps, and the
+/* The period's end state X1 (N) and its q by the held mode's maps, and the
  * excursion bound: the events it leaves open (bit k: event k; 0: X1 certified, or no event
  * function), -1 (not this way: the input's residual or a non-finite X1). */
 QBSIM_KERNEL int period_core(qb_sim *s, int side, const qbsim_expo_mode *md, int N, int P, double *q, double *X1)
@@ -390,7 +395,7 @@ QBSIM_KERNEL int period_core(qb_sim *s, int side, const qbsim_expo_mode *md, int
                 q[N + 3 + k] = op_input(s, E->node_j[k], E->node_v[k]);
         }
     }
-    qbsim_gemv_cols(md->end, q, QBSIM_ROWS4(N), P, X1);
+    qbsim_gemv_cols(md->end, q, N, P, X1);
     for (o = 0; o < N; ++o)
         X1[o] += md->xr[o];
     if (E->n_e > 0 && !E->exact_poly) { /* the interpolation residual against the stated tolerance */
@@ -423,7 +428,7 @@ int qbsim_expo_period(qb_sim *s, int side)
 {
     qbsim_expo_side *E = &s->expo[side];
     const int N = E->N, P = E->P;
-    double q[NX + 3 + QBSIM_EXPO_NODES], X1[QBSIM_ROWS4(NX)];
+    double q[NX + 3 + QBSIM_EXPO_NODES], X1[NX];
     const qbsim_expo_mode *md;
     int i, k, r;
     if (!E->on)

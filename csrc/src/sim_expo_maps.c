@@ -102,18 +102,18 @@ static int side_modes(const qb_sim_params *p, int side)
     return n;
 }
 
-/* Doubles per mode: the end map (QBSIM_ROWS4(N) x P), the check points' rows of the functionals
+/* Doubles per mode: the end map (N x P), the check points' rows of the functionals
  * ((nc + 1) nf 2 (P - 1): value and slope, the filter's column left out -- it does not act
  * back, so its coefficient is 0), the interval map e^{M h} (Z x Z, Z = P) and the event
  * rows over z (nev 2 Z), the kernel norms (N), the events' a and d (4 NEV) and the excursion
  * bound's rows and coordinates (NEV (N + P) + 3 N), the sub-interval map (Z x Z), the
- * states at the side's grid points over q ((NC_MAX + 1) ROWS4(N) P), M itself (Z x Z). */
+ * states at the side's grid points over q ((NC_MAX + 1) N P), M itself (Z x Z). */
 static int64_t mode_len(const qb_sim_params *p, int side)
 {
     const int64_t N = side_states(p, side), P = side_params(p, side), nf = side_funs(p, side);
-    return QBSIM_ROWS4(N) * P + (int64_t)(QBSIM_EXPO_NC_MAX + 1) * nf * 2 * (P - 1) + P * P + QBSIM_EXPO_NEV * 2 * P +
+    return N * P + (int64_t)(QBSIM_EXPO_NC_MAX + 1) * nf * 2 * (P - 1) + P * P + QBSIM_EXPO_NEV * 2 * P +
            N + 4 * QBSIM_EXPO_NEV + QBSIM_EXPO_NEV * (N + P) + 3 * N + P * P +
-           (int64_t)(QBSIM_EXPO_NC_MAX + 1) * QBSIM_ROWS4(N) * P + P * P;
+           (int64_t)(QBSIM_EXPO_NC_MAX + 1) * N * P + P * P;
 }
 
 static int64_t side_len(const qb_sim_params *p, int side)
@@ -423,7 +423,7 @@ static int build_mode(qb_sim *s, int side, int c, int r, qbsim_expo_mode *md, do
     md->nev = nev;
     md->nc = *need; /* the whole period's check points: this mode's own density */
     md->end = work;
-    md->ev = work + QBSIM_ROWS4(N) * P;
+    md->ev = work + N * P;
     md->eh = md->ev + (size_t)(QBSIM_EXPO_NC_MAX + 1) * (size_t)(nf * 2 * P1);
     md->gz = md->eh + (size_t)(Z * Z);
     md->knorm = md->gz + (size_t)(QBSIM_EXPO_NEV * 2 * Z);
@@ -432,7 +432,7 @@ static int build_mode(qb_sim *s, int side, int c, int r, qbsim_expo_mode *md, do
     md->bw = md->d + QBSIM_EXPO_NEV;
     md->es = md->bw + (size_t)(QBSIM_EXPO_NEV * (N + P) + 3 * N);
     md->xg = md->es + (size_t)(Z * Z);
-    md->mz = md->xg + (size_t)(QBSIM_EXPO_NC_MAX + 1) * QBSIM_ROWS4(N) * P;
+    md->mz = md->xg + (size_t)(QBSIM_EXPO_NC_MAX + 1) * N * P;
     for (i = 0; i < Z; ++i) /* M by columns, and its series' terms over a sub-interval */
         for (j = 0; j < Z; ++j)
             md->mz[j * Z + i] = M[i * Z + j];
@@ -522,9 +522,9 @@ static int build_mode(qb_sim *s, int side, int c, int r, qbsim_expo_mode *md, do
                     Dq[i * P + j] = d;
                 }
             if (ip == npts) /* column-major too, the rows padded with zeros */
-                for (i = 0; i < QBSIM_ROWS4(N); ++i)
+                for (i = 0; i < N; ++i)
                     for (j = 0; j < P; ++j)
-                        md->end[j * QBSIM_ROWS4(N) + i] = i < N ? Zq[i * P + j] : 0.0;
+                        md->end[j * N + i] = Zq[i * P + j];
             if (nch > 0) { /* the operator input's kernel K(t) = e^{A t} b_e: trapezoid */
                 const double wgt = (ip == 0 || ip == npts ? 0.5 : 1.0) * T / (double)npts;
                 for (i = 0; i < N; ++i) {
@@ -565,14 +565,13 @@ static int build_mode(qb_sim *s, int side, int c, int r, qbsim_expo_mode *md, do
         return -1;
     { /* the states at the side's grid points: rows 0..N-1 of e^{M t_j} = (e^{M h})^j (each
        * row of a product is its row times the right factor: the rows alone go on), times Tq */
-        const int N4 = QBSIM_ROWS4(N);
         double Ej[NX * ZMAX], Ek[NX * ZMAX];
         int jp;
         memset(Ej, 0, sizeof Ej);
         for (i = 0; i < N; ++i)
             Ej[i * Z + i] = 1.0;
         for (jp = 0; jp <= nc; ++jp) {
-            double *blk = md->xg + (size_t)jp * N4 * P;
+            double *blk = md->xg + (size_t)jp * N * P;
             if (jp > 0) {
                 for (i = 0; i < N; ++i) /* Ek = Ej e^{M h}, by rows */
                     for (j = 0; j < Z; ++j) {
@@ -583,12 +582,12 @@ static int build_mode(qb_sim *s, int side, int c, int r, qbsim_expo_mode *md, do
                     }
                 memcpy(Ej, Ek, sizeof(double) * (size_t)(N * Z));
             }
-            for (i = 0; i < N4; ++i)
+            for (i = 0; i < N; ++i)
                 for (j = 0; j < P; ++j) {
                     double a = 0.0;
                     for (l = 0; i < N && l < Z; ++l)
                         a += Ej[i * Z + l] * Tq[l * P + j];
-                    blk[j * N4 + i] = a;
+                    blk[j * N + i] = a;
                 }
         }
     }
@@ -597,7 +596,7 @@ static int build_mode(qb_sim *s, int side, int c, int r, qbsim_expo_mode *md, do
     /* the trapezoid's error on |K|: at most a factor; take twice the sum */
     for (i = 0; i < N; ++i)
         md->knorm[i] *= 2.0;
-    for (i = 0; i < QBSIM_ROWS4(N) * P; ++i)
+    for (i = 0; i < N * P; ++i)
         if (!(fabs(md->end[i]) < HUGE_VAL))
             return -1;
     md->ok = 1;

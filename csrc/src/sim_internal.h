@@ -99,18 +99,16 @@ typedef struct {
  * interpolation error (rho h)^4 / 384 at rho h = QBSIM_EXPO_THETA */
 #define QBSIM_EXPO_MARGIN (2.0 * QBSIM_EXPO_THETA * QBSIM_EXPO_THETA * QBSIM_EXPO_THETA * QBSIM_EXPO_THETA / 384.0)
 #define QBSIM_EXPO_MAXW (3 + QBSIM_EXPO_NODES) /* the inputs' generator: 1, u, lag, chain */
-#define QBSIM_ROWS4(n) (((n) + 3) / 4 * 4) /* n rounded up to a multiple of 4 */
 typedef struct {
     int ok;      /* the mode is linear and its maps are built */
     int nc, nev; /* check intervals (0: no event functions), event functions */
-    double *end; /* workspace, X(Ts) = end . q: by columns of QBSIM_ROWS4(N) rows (the rows
-                  * past N zero), so that the period's product runs four rows at a time */
+    double *end; /* workspace, N x P by columns: X(Ts) = end . q */
     double *ev;  /* workspace, the functionals phi (value, h phi') at the nc + 1 check
                   * points over q without its filter entry, column-major */
     double *eh;  /* workspace, Z x Z (Z = P) by columns: z(t + h) = eh z(t), z = [X, w], h = Ts / nc */
     double *es;  /* workspace, Z x Z by columns: the same over h / QBSIM_EXPO_NSUB */
     double *xg;  /* workspace, X(t_j) - xr over q at the side's grid points t_j = j Ts / nc,
-                  * j = 0 .. nc: per j a block like end's (QBSIM_ROWS4(N) x P by columns) */
+                  * j = 0 .. nc: per j a block like end's (N x P by columns) */
     double *gz;  /* workspace, nev x {g, h g'} x Z rows over z */
     double *knorm; /* workspace, N: int_0^Ts |K_i|, K = e^{A s} b_e (x2) */
     double *a, *d; /* workspace, event k = a[3k..3k+2] . phi + d[k] */
@@ -261,39 +259,47 @@ static inline void qbsim_swap_rows(double *A, double *B, int n, int r, int p)
  * which the compiler vectorizes (the rows of a dot product would be one dependency chain). */
 QBSIM_KERNEL void qbsim_gemv_cols_ld(const double *A, int lda, const double *x, int nr, int nc, double *y)
 {
+    /* each row's sum in two halves (even and odd columns), added at the end: the adds of a
+     * row are one dependency chain, and its latency, not the arithmetic, sets the time */
     int r = 0, j;
-    for (; r + 4 <= nr; r += 4) { /* four rows at a time: four independent sums */
-        double y0 = 0.0, y1 = 0.0, y2 = 0.0, y3 = 0.0;
+    for (; r + 4 <= nr; r += 4) { /* four rows at a time */
+        double y0 = 0.0, y1 = 0.0, y2 = 0.0, y3 = 0.0, z0 = 0.0, z1 = 0.0, z2 = 0.0, z3 = 0.0;
         const double *a = A + r;
-        for (j = 0; j < nc; ++j, a += lda) {
-            const double xj = x[j];
+        for (j = 0; j + 2 <= nc; j += 2, a += 2 * lda) {
+            const double xj = x[j], xk = x[j + 1];
+            const double *b = a + lda;
             y0 += a[0] * xj;
             y1 += a[1] * xj;
             y2 += a[2] * xj;
             y3 += a[3] * xj;
+            z0 += b[0] * xk;
+            z1 += b[1] * xk;
+            z2 += b[2] * xk;
+            z3 += b[3] * xk;
         }
-        y[r] = y0;
-        y[r + 1] = y1;
-        y[r + 2] = y2;
-        y[r + 3] = y3;
-    }
-    if (r + 2 <= nr) { /* two rows */
-        double y0 = 0.0, y1 = 0.0;
-        const double *a = A + r;
-        for (j = 0; j < nc; ++j, a += lda) {
+        if (j < nc) {
             y0 += a[0] * x[j];
             y1 += a[1] * x[j];
+            y2 += a[2] * x[j];
+            y3 += a[3] * x[j];
         }
-        y[r] = y0;
-        y[r + 1] = y1;
-        r += 2;
+        y[r] = y0 + z0;
+        y[r + 1] = y1 + z1;
+        y[r + 2] = y2 + z2;
+        y[r + 3] = y3 + z3;
     }
-    if (r < nr) { /* the last row */
-        double y0 = 0.0;
+    for (; r < nr; ++r) { /* the last rows one at a time, in four quarters */
+        double y0 = 0.0, y1 = 0.0, y2 = 0.0, y3 = 0.0;
         const double *a = A + r;
-        for (j = 0; j < nc; ++j, a += lda)
+        for (j = 0; j + 4 <= nc; j += 4, a += 4 * lda) {
             y0 += a[0] * x[j];
-        y[r] = y0;
+            y1 += a[lda] * x[j + 1];
+            y2 += a[2 * lda] * x[j + 2];
+            y3 += a[3 * lda] * x[j + 3];
+        }
+        for (; j < nc; ++j, a += lda)
+            y0 += a[0] * x[j];
+        y[r] = (y0 + y1) + (y2 + y3);
     }
 }
 
@@ -306,11 +312,17 @@ QBSIM_KERNEL void qbsim_gemv_cols(const double *A, const double *x, int nr, int 
 /* a . b over n entries (sim_expo.c, sim_expo_maps.c) */
 static inline double qbsim_dot(const double *a, const double *b, int n)
 {
-    double acc = 0.0;
+    double a0 = 0.0, a1 = 0.0, a2 = 0.0, a3 = 0.0; /* four dependency chains (qbsim_gemv_cols_ld) */
     int i;
-    for (i = 0; i < n; ++i)
-        acc += a[i] * b[i];
-    return acc;
+    for (i = 0; i + 4 <= n; i += 4) {
+        a0 += a[i] * b[i];
+        a1 += a[i + 1] * b[i + 1];
+        a2 += a[i + 2] * b[i + 2];
+        a3 += a[i + 3] * b[i + 3];
+    }
+    for (; i < n; ++i)
+        a0 += a[i] * b[i];
+    return (a0 + a1) + (a2 + a3);
 }
 
 /* ---------------------------------------------------------------- right-hand sides ---- */
