@@ -59,23 +59,10 @@ static double root_in(const double *c, int n, double a, double b, double fa, dou
 {
     int it, last = 0;
     for (it = 0; it < 200 && b - a > 1e-15; ++it) {
-        double s = (a * fb - b * fa) / (fb - fa), f, df;
-        if (!(s > a && s < b))
-            s = 0.5 * (a + b);
+        const double s = qbsim_illinois_point(a, b, fa, fb);
+        double f, df;
         poly_eval(c, n, s, &f, &df);
-        if (f <= 0.0) {
-            b = s;
-            fb = f;
-            if (last == 1)
-                fa *= 0.5;
-            last = 1;
-        } else {
-            a = s;
-            fa = f;
-            if (last == -1)
-                fb *= 0.5;
-            last = -1;
-        }
+        qbsim_illinois_update(&a, &b, &fa, &fb, &last, s, f, f <= 0.0);
     }
     return b;
 }

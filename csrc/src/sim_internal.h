@@ -309,6 +309,34 @@ QBSIM_KERNEL void qbsim_gemv_cols(const double *A, const double *x, int nr, int 
     qbsim_gemv_cols_ld(A, nr, x, nr, nc, y);
 }
 
+/* Regula falsi with the Illinois modification on a bracket [a, b] whose end b satisfies the
+ * sought condition (an event's new mode: sim_ode.c locate, sim_expo_event.c root_in): the
+ * next point (the secant's root, or the middle when that falls outside), and the update
+ * with its value fu, at_b when the condition holds there; an end kept twice has its value
+ * halved, so that the bracket closes from both sides. */
+static inline double qbsim_illinois_point(double a, double b, double fa, double fb)
+{
+    const double u = (a * fb - b * fa) / (fb - fa);
+    return u > a && u < b ? u : 0.5 * (a + b);
+}
+static inline void qbsim_illinois_update(double *a, double *b, double *fa, double *fb, int *last, double u, double fu,
+                                         int at_b)
+{
+    if (at_b) {
+        *b = u;
+        *fb = fu;
+        if (*last == 1)
+            *fa *= 0.5;
+        *last = 1;
+    } else {
+        *a = u;
+        *fa = fu;
+        if (*last == -1)
+            *fb *= 0.5;
+        *last = -1;
+    }
+}
+
 /* a . b over n entries (sim_expo.c, sim_expo_maps.c) */
 static inline double qbsim_dot(const double *a, const double *b, int n)
 {

@@ -232,24 +232,11 @@ static double locate(const qb_sim *s, int side, int m, int hv, int nv, double h,
     if (!(fb >= 0.0))
         return b;
     for (it = 0; it < 100 && b - a > 1e-14; ++it) {
-        double u = (a * fb - b * fa) / (fb - fa), fu;
-        if (!(u > a && u < b))
-            u = 0.5 * (a + b);
+        const double u = qbsim_illinois_point(a, b, fa, fb);
+        double fu;
         dense(N, h, u, X, K, Z);
         fu = event_phi(s, side, m, hv, nv, Z);
-        if (fu >= 0.0) {
-            b = u;
-            fb = fu;
-            if (last == 1)
-                fa *= 0.5;
-            last = 1;
-        } else {
-            a = u;
-            fa = fu;
-            if (last == -1)
-                fb *= 0.5;
-            last = -1;
-        }
+        qbsim_illinois_update(&a, &b, &fa, &fb, &last, u, fu, fu >= 0.0);
     }
     return b;
 }
