@@ -32,7 +32,7 @@
  * r(t + h) = r(t) e^{M h}.  Layout at md->bw: per
  * event k (N + P doubles) c_k, then W_k; after the NEV events, K by columns (3 N). */
 int qbsim_expo_bound_rows(qbsim_expo_mode *md, int N, int P, int ne, double T, const double *M, const double *Tq,
-                          double cg[QBSIM_EXPO_NEV][QB_PLANT_MAX_STATES + 1])
+                          double cg[QBSIM_EXPO_NEV][QB_PLANT_MAX_STATES + 1], const double *Eh_given)
 {
     const int Z = P; /* z = [X, w] has q's length */
     const int steps = 4 * md->nc;
@@ -60,10 +60,14 @@ int qbsim_expo_bound_rows(qbsim_expo_mode *md, int N, int P, int ne, double T, c
             for (j = 0; j < 3; ++j)
                 K[j * N + i] = B[i * N + j];
     }
-    for (i = 0; i < Z * Z; ++i)
-        MT[i] = M[i] * h;
-    if (qbsim_expm(Z, MT, Eh) != 0)
-        return -1;
+    if (Eh_given != NULL) {
+        memcpy(Eh, Eh_given, sizeof(double) * (size_t)(Z * Z));
+    } else {
+        for (i = 0; i < Z * Z; ++i)
+            MT[i] = M[i] * h;
+        if (qbsim_expm(Z, MT, Eh) != 0)
+            return -1;
+    }
     for (k = 0; k < md->nev; ++k) {
         double *row = md->bw + (size_t)(k * (N + P)), *W = row + N;
         memcpy(row, cg[k], sizeof(double) * (size_t)N);

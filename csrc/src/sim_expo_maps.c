@@ -14,6 +14,9 @@
 #define ZMAX (NX + 3 + QBSIM_EXPO_NODES)
 enum { MODE_CONTACT = 0, MODE_CLAMP = 1, MODE_REGION = 2 };
 
+/* the interval map is the sub-interval map squared log2(NSUB) times (build_mode) */
+typedef char qbsim_nsub_is_a_power_of_two[(QBSIM_EXPO_NSUB & (QBSIM_EXPO_NSUB - 1)) == 0 ? 1 : -1];
+
 /* ------------------------------------------------------------------ sizes ---- */
 
 static int mode_linear_params(const qb_sim_params *p, const qb_plant_params *pp, int side, int c, int r);
@@ -478,14 +481,19 @@ static int build_mode(qb_sim *s, int side, int c, int r, qbsim_expo_mode *md, do
     {
         const int npts = md->nc > 0 ? md->nc : QBSIM_EXPO_NC_MIN; /* (also the kernel's quadrature) */
         int ip;
-        for (i = 0; i < Z * Z; ++i) /* the interval map of the side's grid */
-            MT[i] = M[i] * (T / (double)nc);
-        if (qbsim_expm(Z, MT, md->eh) != 0)
-            return -1;
-        for (i = 0; i < Z * Z; ++i) /* and of its sub-intervals (an event's interval) */
+        int sq;
+        /* the sub-interval map (an event's interval), then the interval map of the side's
+         * grid from it: e^{M h} = (e^{M h / 8})^8 by three squarings, as the exponential's own
+         * scaling and squaring would form it (one exponential instead of two) */
+        for (i = 0; i < Z * Z; ++i)
             MT[i] = M[i] * (T / (double)(nc * QBSIM_EXPO_NSUB));
         if (qbsim_expm(Z, MT, md->es) != 0)
             return -1;
+        memcpy(md->eh, md->es, sizeof(double) * (size_t)(Z * Z));
+        for (sq = 1; sq < QBSIM_EXPO_NSUB; sq *= 2) {
+            qbsim_matmul(Z, md->eh, md->eh, MT);
+            memcpy(md->eh, MT, sizeof(double) * (size_t)(Z * Z));
+        }
         for (ip = 0; ip <= npts; ++ip) {
             const double t = T * (double)ip / (double)npts;
             double Zq[NX * ZMAX]; /* rows 0..N-1 of e^{M t} Tq: X(t) over q */
@@ -561,8 +569,13 @@ static int build_mode(qb_sim *s, int side, int c, int r, qbsim_expo_mode *md, do
             }
         }
     }
-    if (nev > 0 && qbsim_expo_bound_rows(md, N, P, ne, T, M, Tq, cg) != 0)
-        return -1;
+    if (nev > 0) { /* its grid step Ts / (4 md->nc) is two sub-intervals when md->nc = nc */
+        double E2[ZMAX * ZMAX];
+        if (md->nc == nc)
+            qbsim_matmul(Z, md->es, md->es, E2);
+        if (qbsim_expo_bound_rows(md, N, P, ne, T, M, Tq, cg, md->nc == nc ? E2 : NULL) != 0)
+            return -1;
+    }
     { /* the states at the side's grid points: rows 0..N-1 of e^{M t_j} = (e^{M h})^j (each
        * row of a product is its row times the right factor: the rows alone go on), times Tq */
         double Ej[NX * ZMAX], Ek[NX * ZMAX];

@@ -630,9 +630,10 @@ QBSIM_INTERNAL int64_t qbsim_expo_len(const qb_sim_params *p);
 QBSIM_INTERNAL void qbsim_expo_init(qb_sim *s);
 /* sim_expo_bound.c: the excursion bound's rows of mode md (its nev event functions
  * g_k = d_k + cg[k] . X) from its Van Loan matrix M (Z = P rows), z0 = Tq q, at build: 0, or
- * -1 (not finite). */
+ * -1 (not finite).  Eh: e^{M Ts / (4 md->nc)} (row-major) when the caller has it, else NULL. */
 QBSIM_INTERNAL int qbsim_expo_bound_rows(qbsim_expo_mode *md, int N, int P, int ne, double T, const double *M,
-                                         const double *Tq, double cg[QBSIM_EXPO_NEV][QB_PLANT_MAX_STATES + 1]);
+                                         const double *Tq, double cg[QBSIM_EXPO_NEV][QB_PLANT_MAX_STATES + 1],
+                                         const double *Eh);
 /* sim_expo.c: side `side` over the period [t_k, t_k + Ts] by the exact maps, when its held
  * modes at t_k are linear (and the operator input is a polynomial within the tolerance):
  * whole when no event function can change sign in it, else interval by interval with
