@@ -350,18 +350,20 @@ QBSIM_KERNEL unsigned excursion_open(const qbsim_expo_mode *md, int N, int P, in
         qt[j] = j > N + 3 ? q[j] - e0 : q[j];
     for (k = 0; k < md->nev; ++k) {
         const double *row = md->bw + (size_t)(k * (N + P)), *W = row + N;
-        double g0 = md->d[k], scale = fabs(md->d[k]), b = 0.0, b1 = 0.0;
+        double g0 = md->d[k], scale = fabs(md->d[k]), b = 0.0, b1 = 0.0, b2 = 0.0, b3 = 0.0;
         for (j = 0; j < N; ++j) {
             g0 += row[j] * X[j];
             scale += fabs(row[j] * X[j]) + W[j] * xs[j];
         }
-        for (j = 0; j + 2 <= P; j += 2) { /* in two halves (two dependency chains) */
+        for (j = 0; j + 4 <= P; j += 4) { /* in four quarters (four dependency chains) */
             b += W[j] * fabs(qt[j]);
             b1 += W[j + 1] * fabs(qt[j + 1]);
+            b2 += W[j + 2] * fabs(qt[j + 2]);
+            b3 += W[j + 3] * fabs(qt[j + 3]);
         }
-        if (j < P)
+        for (; j < P; ++j)
             b += W[j] * fabs(qt[j]);
-        b += b1;
+        b = (b + b1) + (b2 + b3);
         if (!(g0 > b + 16.0 * DBL_EPSILON * scale))
             open |= 1u << k;
     }
