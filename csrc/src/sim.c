@@ -486,16 +486,18 @@ int qb_sim_step(qb_sim *s)
     return QB_OK;
 }
 
-void qb_sim_log(qb_sim *s, double *out, int64_t row, int64_t n_rows)
+#define QBSIM_LOG_STAGE 8 /* rows a run stages before it stores them (log_store) */
+
+/* The values of every signal at the current sample into v (QB_LOG_* order).  The torques
+ * derived at t_k+ are computed only when a logged signal needs them (torques:
+ * tau_applied_*, tau_reac_*). */
+static void log_values(qb_sim *s, double v[QB_LOG_N_SIGNALS])
 {
-    /* the signals' values of this row into v, then only the logged ones out, signal-major:
-     * column c of this row at out[c * n_rows + row].  The torques derived at t_k+ are
-     * computed only when a logged signal needs them (torques: tau_applied_*, tau_reac_*). */
     const qb_sim_params *p = s->p;
     const uint64_t m = log_mask_of(p);
     const uint64_t torque_bits = ((uint64_t)1 << QB_LOG_TAU_APPLIED_M) | ((uint64_t)1 << QB_LOG_TAU_APPLIED_S) |
                                  ((uint64_t)1 << QB_LOG_TAU_REAC_M) | ((uint64_t)1 << QB_LOG_TAU_REAC_S);
-    double v[QB_LOG_N_SIGNALS], tau_a[2] = {0.0, 0.0}, F = 0.0, thdd_m = 0.0;
+    double tau_a[2] = {0.0, 0.0}, F = 0.0, thdd_m = 0.0;
     int contact, i;
     if (m & torque_bits) {
         for (i = 0; i < 2; ++i)
@@ -547,13 +549,28 @@ void qb_sim_log(qb_sim *s, double *out, int64_t row, int64_t n_rows)
     v[QB_LOG_TH_INT] = s->thi[0];
     v[QB_LOG_TAU_OP] = s->tauh[0];
     v[QB_LOG_CONTACT] = contact ? 1.0 : 0.0;
-    if (s->n_log == QB_LOG_N_SIGNALS) {
-        for (i = 0; i < QB_LOG_N_SIGNALS; ++i)
-            out[i * n_rows + row] = v[i];
-    } else {
-        for (i = 0; i < s->n_log; ++i)
-            out[i * n_rows + row] = v[s->log_sig[i]];
+}
+
+/* Rows row0 .. row0 + n - 1 of the signal-major out (n_rows rows) from the staged values
+ * v[r] (log_values), only the logged signals: column c at out[c * n_rows + row].  Why
+ * staged: one row's columns are n_rows apart, so a row alone is a store into every column's
+ * stream; QBSIM_LOG_STAGE rows at once are a run of consecutive doubles per column. */
+static void log_store(const qb_sim *s, double (*v)[QB_LOG_N_SIGNALS], int n, double *out, int64_t row0, int64_t n_rows)
+{
+    int i, r;
+    for (i = 0; i < s->n_log; ++i) {
+        const int sig = s->n_log == QB_LOG_N_SIGNALS ? i : s->log_sig[i];
+        double *col = out + i * n_rows + row0;
+        for (r = 0; r < n; ++r)
+            col[r] = v[r][sig];
     }
+}
+
+void qb_sim_log(qb_sim *s, double *out, int64_t row, int64_t n_rows)
+{
+    double v[1][QB_LOG_N_SIGNALS];
+    log_values(s, v[0]);
+    log_store(s, v, 1, out, row, n_rows);
 }
 
 int qb_sim_run(const qb_sim_params *p, double *work, int64_t work_len, double *out, int64_t n_rows,
@@ -584,8 +601,9 @@ int qbsim_run_opts(const qb_sim_params *p, double *work, int64_t work_len, doubl
                    int64_t *rows_done, int64_t *stats, unsigned flags)
 {
     qb_sim s;
+    double stage[QBSIM_LOG_STAGE][QB_LOG_N_SIGNALS]; /* rows not yet stored (log_store) */
     int64_t row = 0, countdown;
-    int rc;
+    int rc, staged = 0;
     if (rows_done != NULL)
         *rows_done = 0;
     if (stats != NULL)
@@ -603,10 +621,16 @@ int qbsim_run_opts(const qb_sim_params *p, double *work, int64_t work_len, doubl
         if (rc != QB_OK)
             break;
         if (--countdown == 0) { /* a counter, not k % log_every: no division per sample */
-            qb_sim_log(&s, out, row++, n_rows);
+            log_values(&s, stage[staged++]);
+            ++row;
+            if (staged == QBSIM_LOG_STAGE) {
+                log_store(&s, stage, staged, out, row - staged, n_rows);
+                staged = 0;
+            }
             countdown = p->log_every;
         }
     }
+    log_store(&s, stage, staged, out, row - staged, n_rows);
     if (rows_done != NULL)
         *rows_done = row;
     if (stats != NULL)
@@ -645,8 +669,9 @@ int64_t qb_sim_samples_done(const qb_sim *s) { return s->k; }
 int qb_sim_run_chunk(qb_sim *s, double *out, int64_t max_rows, int64_t *rows_done)
 {
     const qb_sim_params *p;
+    double stage[QBSIM_LOG_STAGE][QB_LOG_N_SIGNALS]; /* rows not yet stored (log_store) */
     int64_t row = 0, countdown;
-    int rc = QB_OK;
+    int rc = QB_OK, staged = 0;
     if (rows_done != NULL)
         *rows_done = 0;
     if (s == NULL || out == NULL || max_rows < 1)
@@ -660,12 +685,18 @@ int qb_sim_run_chunk(qb_sim *s, double *out, int64_t max_rows, int64_t *rows_don
         if (rc != QB_OK)
             break;
         if (--countdown == 0) {
-            qb_sim_log(s, out, row++, max_rows);
+            log_values(s, stage[staged++]);
+            ++row;
+            if (staged == QBSIM_LOG_STAGE) {
+                log_store(s, stage, staged, out, row - staged, max_rows);
+                staged = 0;
+            }
             countdown = p->log_every;
             if (row == max_rows) /* pause after the row: the next chunk starts here */
                 break;
         }
     }
+    log_store(s, stage, staged, out, row - staged, max_rows);
     if (rows_done != NULL)
         *rows_done = row;
     return rc;
