@@ -19,8 +19,9 @@
  * whose end value is <= 0 brackets a root; a piece whose Hermite cubic (values and slopes
  * at its ends) does not clear the same margin as the check points' (QBSIM_EXPO_MARGIN) may
  * hold a graze, and its minimum (the root of p' inside, by bisection) decides.  The root
- * itself: bisection with regula falsi on p to 1e-15 of the span.  The earliest root of all
- * the mode's events is the event; the state there is z(s*) exactly, the mode flips as
+ * itself: Newton on p from the secant point, inside the bracket, to 1e-15 of the span (the
+ * polynomial's tail below 2^-60 of its size left out).  The earliest root of all the mode's
+ * events is the event; the state there is z(s*) exactly, the mode flips as
  * Dormand-Prince flips it (qbsim_flip_mode: the same function), and the rest of the span
  * goes on from there in the new mode, up to QBSIM_EVENT_MAX events.  An event function of
  * the new mode that starts at zero (the one just crossed) is taken as clear at s = 0 when
@@ -57,12 +58,25 @@ static void poly_eval(const double *c, int n, double s, double *p, double *dp)
 /* The first s in (a, b] with p(s) <= 0, given p(a) > 0 >= p(b) (regula falsi, Illinois). */
 static double root_in(const double *c, int n, double a, double b, double fa, double fb)
 {
-    int it, last = 0;
-    for (it = 0; it < 200 && b - a > 1e-15; ++it) {
-        const double s = qbsim_illinois_point(a, b, fa, fb);
-        double f, df;
+    /* Newton from the secant point, kept in the bracket (a step out of it is a bisection):
+     * p is smooth and its root simple there, so a few steps reach the root to rounding */
+    double s = qbsim_illinois_point(a, b, fa, fb);
+    int it;
+    for (it = 0; it < 100; ++it) {
+        double f, df, sn;
         poly_eval(c, n, s, &f, &df);
-        qbsim_illinois_update(&a, &b, &fa, &fb, &last, s, f, f <= 0.0);
+        if (f <= 0.0)
+            b = s;
+        else
+            a = s;
+        if (b - a <= 1e-15)
+            return b;
+        sn = s - f / df;
+        if (!(sn > a && sn < b))
+            sn = 0.5 * (a + b); /* (also for df = 0) */
+        else if (fabs(sn - s) <= 5e-16) /* converged: a point in the new mode, or the root */
+            return f <= 0.0 ? s : sn;
+        s = sn;
     }
     return b;
 }
@@ -165,13 +179,21 @@ int qbsim_expo_exact(qb_sim *s, int side, double *z, double *t, double tb)
         for (k = 0; k < md->nev; ++k) { /* the earliest root of the mode's events */
             const double *rg = md->gz + 2 * k * Z;
             double r, scale = 0.0;
-            for (j = 0; j < n; ++j)
+            double csum = 0.0;
+            int nk;
+            for (j = 0; j < n; ++j) {
                 c[j] = qbsim_dot(rg, v[j], Z);
+                csum += fabs(c[j]);
+            }
+            /* the polynomial's tail below 2^-60 of its size on [0, 1] left out: the scan and
+             * the root evaluate it often, and its terms fall as (rho H)^j / j! */
+            for (nk = n; nk > 2 && fabs(c[nk - 1]) <= 0x1p-60 * csum; --nk)
+                ;
             for (o = 0; o < Z; ++o) /* g(0)'s rounding scale */
                 scale += fabs(rg[o] * v[0][o]);
             /* after an event, the boundary just crossed starts the new mode at zero (to the
              * root's rounding: 1e-15 of the span times the slope, and g's own) */
-            r = first_root(c, n, ev > 0 ? 1e-12 * (scale + fabs(c[1])) : 0.0);
+            r = first_root(c, nk, ev > 0 ? 1e-12 * (scale + fabs(c[1])) : 0.0);
             if (r < 0.0)
                 return 0;
             if (r < smin) {
