@@ -12,8 +12,9 @@
  *
  * Terms.  The sub-interval has rho H <= QBSIM_EXPO_THETA / QBSIM_EXPO_NSUB = 1/8 (rho: the
  * mode's spectral bound, with its filter and the drive lag); the series is cut at the mode's
- * kt terms, rho H^kt / kt! <= 1e-17 (md->kt, at most QBSIM_EVENT_KMAX), and refused at run
- * time when its last term is not below 2^-52 of the largest of its component.
+ * kt terms, the last of them (rho H)^(kt-1) / (kt-1)! <= 1e-17 (md->kt, at most
+ * QBSIM_EVENT_KMAX), and refused at run time when its last term is not below 2^-52 of the
+ * largest term of its component.
  *
  * The first event.  Each p_k (> 0 keeps the mode) is scanned on 8 pieces of [0, 1]: a piece
  * whose end value is <= 0 brackets a root; a piece whose Hermite cubic (values and slopes
@@ -152,8 +153,9 @@ int qbsim_expo_exact(qb_sim *s, int side, double *z, double *t, double tb)
     const int N = E->N, Z = E->P;
     int ev;
     for (ev = 0; ev <= QBSIM_EVENT_MAX; ++ev) {
+        /* the held mode (a tanh mode's slot is chosen by the sign of its velocity: whether the
+         * state is inside its region is decided by first_root below) */
         const qbsim_expo_mode *md = &E->mode[qbsim_expo_slot(s, side, z)];
-        /* (a tanh mode's slot is chosen by the sign of its velocity: inside is decided below) */
         const double H = tb - *t;
         double v[QBSIM_EVENT_KMAX + 1][ZMAX], c[QBSIM_EVENT_KMAX + 1], smin = 2.0, big[ZMAX];
         int j, k, o, kfirst = -1, n;
