@@ -232,7 +232,10 @@ def test_link_values_are_checked_too(tmp_path):
     bring the slave to RUNNING (the first jump from "no value" to the peer's position, while
     SAFE, is no step fault), then one whose position jumps by 5 rad: FAULT (where: link),
     exit status 5, zero torque.  The frames come every 2 ms (10 periods), so the step limit
-    (0.05 rad per period of the peer's stream) allows about 0.5 rad between them."""
+    (0.05 rad per period of the peer's stream) allows about 0.5 rad between them.  The slave
+    resumes at least once (from SAFE on the first frames); a sender that stalls past the
+    watchdog (this test's Python loop on a loaded machine: CI saw 3) makes it go SAFE and
+    resume again, which is the watchdog doing its job, not a failure of the check."""
     key = make_key(tmp_path / "k.key")
     kb = key.read_bytes()
     ps, peer = free_port(), free_port()
@@ -263,7 +266,7 @@ def test_link_values_are_checked_too(tmp_path):
     assert f["reason"] == "sensor_step" and f["where"] == "link" and f["signal"] == "th_m"
     assert abs(f["value"] - 5.0) < 1e-12 and f["sensors"]["th_m"] == 5.3
     assert s["safety"]["checked_link"] == ["th_m"] and s["safety"]["checked_device"] == ["th_s"]
-    assert s["watchdog"]["resumes"] == 1 and "FAULT sensor_step: th_m changed by" in err
+    assert s["watchdog"]["resumes"] >= 1 and "FAULT sensor_step: th_m changed by" in err
 
 
 def _coef(tmp_path):
