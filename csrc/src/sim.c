@@ -566,6 +566,18 @@ static void log_store(const qb_sim *s, double (*v)[QB_LOG_N_SIGNALS], int n, dou
     }
 }
 
+/* This sample as row `row` of out (n_rows rows), staged: stored with the rows before it once
+ * QBSIM_LOG_STAGE wait (the run stores the rest, log_store, when it ends or pauses). */
+static void log_row(qb_sim *s, double (*stage)[QB_LOG_N_SIGNALS], int *staged, double *out, int64_t row,
+                    int64_t n_rows)
+{
+    log_values(s, stage[(*staged)++]);
+    if (*staged == QBSIM_LOG_STAGE) {
+        log_store(s, stage, *staged, out, row + 1 - *staged, n_rows);
+        *staged = 0;
+    }
+}
+
 void qb_sim_log(qb_sim *s, double *out, int64_t row, int64_t n_rows)
 {
     double v[1][QB_LOG_N_SIGNALS];
@@ -601,7 +613,7 @@ int qbsim_run_opts(const qb_sim_params *p, double *work, int64_t work_len, doubl
                    int64_t *rows_done, int64_t *stats, unsigned flags)
 {
     qb_sim s;
-    double stage[QBSIM_LOG_STAGE][QB_LOG_N_SIGNALS]; /* rows not yet stored (log_store) */
+    double stage[QBSIM_LOG_STAGE][QB_LOG_N_SIGNALS]; /* rows not yet stored (log_row) */
     int64_t row = 0, countdown;
     int rc, staged = 0;
     if (rows_done != NULL)
@@ -621,12 +633,7 @@ int qbsim_run_opts(const qb_sim_params *p, double *work, int64_t work_len, doubl
         if (rc != QB_OK)
             break;
         if (--countdown == 0) { /* a counter, not k % log_every: no division per sample */
-            log_values(&s, stage[staged++]);
-            ++row;
-            if (staged == QBSIM_LOG_STAGE) {
-                log_store(&s, stage, staged, out, row - staged, n_rows);
-                staged = 0;
-            }
+            log_row(&s, stage, &staged, out, row++, n_rows);
             countdown = p->log_every;
         }
     }
@@ -669,7 +676,7 @@ int64_t qb_sim_samples_done(const qb_sim *s) { return s->k; }
 int qb_sim_run_chunk(qb_sim *s, double *out, int64_t max_rows, int64_t *rows_done)
 {
     const qb_sim_params *p;
-    double stage[QBSIM_LOG_STAGE][QB_LOG_N_SIGNALS]; /* rows not yet stored (log_store) */
+    double stage[QBSIM_LOG_STAGE][QB_LOG_N_SIGNALS]; /* rows not yet stored (log_row) */
     int64_t row = 0, countdown;
     int rc = QB_OK, staged = 0;
     if (rows_done != NULL)
@@ -685,12 +692,7 @@ int qb_sim_run_chunk(qb_sim *s, double *out, int64_t max_rows, int64_t *rows_don
         if (rc != QB_OK)
             break;
         if (--countdown == 0) {
-            log_values(s, stage[staged++]);
-            ++row;
-            if (staged == QBSIM_LOG_STAGE) {
-                log_store(s, stage, staged, out, row - staged, max_rows);
-                staged = 0;
-            }
+            log_row(s, stage, &staged, out, row++, max_rows);
             countdown = p->log_every;
             if (row == max_rows) /* pause after the row: the next chunk starts here */
                 break;

@@ -162,12 +162,6 @@ static int mode_slot(const qb_sim *s, int side, const double *X)
     return 3 * c + r;
 }
 
-/* One interval of the side's check grid (sub = 0: h = Ts / nc) or of an interval's
- * sub-grid (sub = 1: h / QBSIM_EXPO_NSUB) from z = [X (absolute), w] by its mode's map,
- * where the mode is linear and certified over it (each event function's Hermite test, as
- * the period's): 1 (z advanced), else 0 (z unchanged), and then *inside = 1 when z is in a
- * linear mode's region (every g > 0 there: the event, if any, lies ahead), 0 when not (a
- * non-linear mode, or tanh off its saturation: Dormand-Prince's ground). */
 /* The event functions' values at the current z, kept from the interval that ended there
  * (its end values are the next interval's start values: half of the test's products). */
 typedef struct {
@@ -176,6 +170,13 @@ typedef struct {
     double d[QBSIM_EXPO_NEV];     /* h g_k'(z), h the check interval */
 } event_values;
 
+/* One interval of the side's check grid (sub = 0: h = Ts / nc) or of an interval's
+ * sub-grid (sub = 1: h / QBSIM_EXPO_NSUB) from z = [X (absolute), w] by its mode's map,
+ * where the mode is linear and certified over it (each event function's Hermite test, as
+ * the period's): 1 (z advanced), else 0 (z unchanged), and then *inside = 1 when z is in a
+ * linear mode's region (every g > 0 there: the event, if any, lies ahead), 0 when not (a
+ * non-linear mode, or tanh off its saturation: Dormand-Prince's ground).  ev: the values
+ * at z if kept for its slot (else formed), then those at the interval's end (or at z). */
 static int map_interval(qb_sim *s, int side, double *z, int sub, int *inside, event_values *ev)
 {
     const qbsim_expo_side *E = &s->expo[side];
@@ -482,7 +483,9 @@ int qbsim_expo_period(qb_sim *s, int side)
             const double *gv0 = G + 2 * f0 * n1, *gs0 = gv0 + n1;
             const double *gv1 = f1 >= 0 ? G + 2 * f1 * n1 : gv0, *gs1 = gv1 + n1;
             double gp = 0.0, mp = 0.0, sp = 0.0;
-            int bad = !((r >> k) & 1) ? -1 : 0; /* -1: cleared by the bound */
+            int bad = 0;
+            if (!((r >> k) & 1)) /* cleared by the bound */
+                continue;
             for (i = 0; i < n1 && i <= first && !bad; ++i) {
                 const double gi = d0 + (a0 * gv0[i] + a1 * gv1[i]);
                 const double mi = a0 * gs0[i] + a1 * gs1[i];
@@ -497,7 +500,7 @@ int qbsim_expo_period(qb_sim *s, int side)
                 mp = mi;
                 sp = si;
             }
-            if (bad > 0) /* point i - 1 failed, or the interval that ends there */
+            if (bad) /* point i - 1 failed, or the interval that ends there */
                 first = i - 1 > 0 ? i - 2 : 0;
         }
         if (first < n1) { /* the first interval that failed, of any event: from there on */

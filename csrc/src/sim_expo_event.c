@@ -56,11 +56,12 @@ static void poly_eval(const double *c, int n, double s, double *p, double *dp)
     *dp = d;
 }
 
-/* The first s in (a, b] with p(s) <= 0, given p(a) > 0 >= p(b) (regula falsi, Illinois). */
+/* The root of p in (a, b], given p(a) > 0 >= p(b): Newton from the secant point (a point
+ * with p <= 0 within 1e-15, or the root itself to rounding). */
 static double root_in(const double *c, int n, double a, double b, double fa, double fb)
 {
-    /* Newton from the secant point, kept in the bracket (a step out of it is a bisection):
-     * p is smooth and its root simple there, so a few steps reach the root to rounding */
+    /* kept in the bracket (a step out of it is a bisection): p is smooth and its root simple
+     * there, so a few steps reach the root to rounding */
     double s = qbsim_illinois_point(a, b, fa, fb);
     int it;
     for (it = 0; it < 100; ++it) {

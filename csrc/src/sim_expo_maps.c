@@ -529,7 +529,7 @@ static int build_mode(qb_sim *s, int side, int c, int r, qbsim_expo_mode *md, do
                     Zq[i * P + j] = EtTq[i * P + j];
                     Dq[i * P + j] = d;
                 }
-            if (ip == npts) /* column-major too, the rows padded with zeros */
+            if (ip == npts) /* column-major too */
                 for (i = 0; i < N; ++i)
                     for (j = 0; j < P; ++j)
                         md->end[j * N + i] = Zq[i * P + j];
@@ -598,7 +598,7 @@ static int build_mode(qb_sim *s, int side, int c, int r, qbsim_expo_mode *md, do
             for (i = 0; i < N; ++i)
                 for (j = 0; j < P; ++j) {
                     double a = 0.0;
-                    for (l = 0; i < N && l < Z; ++l)
+                    for (l = 0; l < Z; ++l)
                         a += Ej[i * Z + l] * Tq[l * P + j];
                     blk[j * N + i] = a;
                 }

@@ -310,10 +310,10 @@ QBSIM_KERNEL void qbsim_gemv_cols(const double *A, const double *x, int nr, int 
 }
 
 /* Regula falsi with the Illinois modification on a bracket [a, b] whose end b satisfies the
- * sought condition (an event's new mode: sim_ode.c locate, sim_expo_event.c root_in): the
- * next point (the secant's root, or the middle when that falls outside), and the update
- * with its value fu, at_b when the condition holds there; an end kept twice has its value
- * halved, so that the bracket closes from both sides. */
+ * sought condition (an event's new mode, sim_ode.c locate): the next point (the secant's
+ * root, or the middle when that falls outside; also sim_expo_event.c root_in's first), and
+ * the update with its value fu, at_b when the condition holds there; an end kept twice has
+ * its value halved, so that the bracket closes from both sides. */
 static inline double qbsim_illinois_point(double a, double b, double fa, double fb)
 {
     const double u = (a * fb - b * fa) / (fb - fa);

@@ -29,6 +29,7 @@ import pytest
 from qbilateral.experiments.scenarios import load_experiment
 from qbilateral.sim import ScenarioConfig, build_params, design_for
 from qbilateral.sim import _native as N
+from qbilateral.sim.core import stats_dict
 
 from sim_support import RUN_NO_ACCEL, RUN_NO_BOUND, RUN_NO_EXACT_EVENTS, native, run_opts  # noqa: F401 (fixture)
 
@@ -95,8 +96,7 @@ def _run(doc, flags=0, **timing):
     rc, rows, out, st = run_opts(p, flags)
     assert rc == N.QB_OK, rc
     res = dict(zip(N.signal_names(), out))
-    names = ("general", "steps", "rejected", "events", "accelerated", "bounded", "exact_events")
-    return res, {k: (st[2 * j], st[2 * j + 1]) for j, k in enumerate(names)}, int(p.n_samples)
+    return res, stats_dict(st), int(p.n_samples)
 
 
 def _agree(acc, dp, ref):
@@ -145,7 +145,7 @@ def test_accelerated_and_disabled_runs_agree_with_the_converged_reference(native
 
 @pytest.mark.parametrize("model,env,friction", CASES, ids=[f"{m}-{e}-{f}" for m, e, f in CASES])
 def test_the_excursion_bound_takes_what_the_check_points_take(native, model, env, friction):
-    """The excursion bound in front of the check points (sim_expo.c excursion_clear: no event
+    """The excursion bound in front of the check points (sim_expo.c excursion_open: no event
     function can move by more than W . |q| in the period, q about the equilibrium of the
     period's constant inputs) certifies most periods of a side with event functions, and
     changes nothing else: the same periods accelerated, the same events located, the same

@@ -353,9 +353,16 @@ def run_stats(config, design=None, *, signals=None) -> tuple:
     """
     stats = (ctypes.c_int64 * N.N_STATS)()
     res = _run(config, design, stats, signals)
-    v = list(stats)
-    names = ("general", "steps", "rejected", "events", "accelerated", "bounded", "exact_events")
-    return res, {k: (v[2 * j], v[2 * j + 1]) for j, k in enumerate(names)}
+    return res, stats_dict(list(stats))
+
+
+#: The names of qb_sim_run_stats' counters (sim.h), each a (master, slave) pair, in order.
+RUN_STAT_NAMES = ("general", "steps", "rejected", "events", "accelerated", "bounded", "exact_events")
+
+
+def stats_dict(v) -> dict:
+    """qb_sim_run_stats' counters ``v`` (N_STATS integers) by name: {name: (master, slave)}."""
+    return {k: (v[2 * j], v[2 * j + 1]) for j, k in enumerate(RUN_STAT_NAMES)}
 
 
 def _prepare(config, design, signals=None, default_all=False):
