@@ -16,8 +16,11 @@ target_include_directories(qbcore PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/csrc/includ
 if(CMAKE_C_COMPILER_ID MATCHES "GNU|Clang")
   # -fno-semantic-interposition: calls between the core's own exported functions bind
   # inside the library (no PLT), so that link-time optimization may inline them (the
-  # sampled part's small blocks: observers, actuator, controller)
-  target_compile_options(qbcore PRIVATE -Wall -Wextra -pedantic -O2 -fno-semantic-interposition)
+  # sampled part's small blocks: observers, actuator, controller).  -O3: its vectorized
+  # element-wise loops (the column-major matrix-vector products) are bit for bit -O2's
+  # (no reassociation; ISO C99 mode keeps contraction into FMA off), 5 % faster on the
+  # paper's runs (interleaved A/B, 2026-12-16)
+  target_compile_options(qbcore PRIVATE -Wall -Wextra -pedantic -O3 -fno-semantic-interposition)
 endif()
 include(CheckIPOSupported)
 check_ipo_supported(RESULT QB_IPO_OK OUTPUT QB_IPO_MSG LANGUAGES C)
