@@ -162,6 +162,46 @@ static int mode_slot(const qb_sim *s, int side, const double *X)
     return 3 * c + r;
 }
 
+/* One row pattern's nonzero (qbsim_sparse_rows): offset off of a matrix, multiplying x[j]. */
+static void pattern_add(qbsim_sparse_rows *sp, int o, int off, int j)
+{
+    sp->row[sp->nnz] = (signed char)o;
+    sp->off[sp->nnz] = (short)off;
+    sp->idx[sp->nnz++] = (signed char)j;
+}
+
+void qbsim_expo_patterns(qbsim_expo_side *E)
+{
+    const int N = E->N, Z = E->P, nw = Z - N;
+    int o, j, m, k;
+    memset(&E->wmap, 0, sizeof E->wmap);
+    memset(&E->wgen, 0, sizeof E->wgen);
+    E->zg = 0;
+    for (o = 0; o < nw; ++o)
+        for (j = 0; j < nw; ++j) {
+            int nz = E->sw[o * nw + j] != 0.0 || E->sws[o * nw + j] != 0.0;
+            if (nz)
+                pattern_add(&E->wmap, o, o * nw + j, j);
+            for (m = 0, nz = 0; m < QBSIM_EXPO_MODES; ++m)
+                nz |= E->mode[m].ok && E->mode[m].mz[(N + j) * Z + N + o] != 0.0;
+            if (nz)
+                pattern_add(&E->wgen, o, (N + j) * Z + N + o, j);
+        }
+    for (m = 0; m < QBSIM_EXPO_MODES; ++m) {
+        qbsim_expo_mode *md = &E->mode[m];
+        if (!md->ok)
+            continue;
+        for (md->mx = 0, j = 0; j < Z; ++j)
+            for (o = 0; o < N; ++o)
+                if (md->mz[j * Z + o] != 0.0)
+                    md->mx = j + 1;
+        for (k = 0; k < 2 * md->nev; ++k)
+            for (j = 0; j < Z; ++j)
+                if (md->gz[k * Z + j] != 0.0 && j + 1 > E->zg)
+                    E->zg = j + 1;
+    }
+}
+
 /* The event functions' values at the current z, kept from the interval that ended there
  * (its end values are the next interval's start values: half of the test's products). */
 typedef struct {
@@ -192,17 +232,19 @@ static int map_interval(qb_sim *s, int side, double *z, int sub, int *inside, ev
     memcpy(zs, z, sizeof(double) * (size_t)Z);
     for (o = 0; o < N; ++o)
         zs[o] -= md->xr[o];
-    qbsim_gemv_cols(map, zs, Z, Z, z1);
+    /* X by the mode's map (its rows of X), the inputs by theirs (the side's, sparse) */
+    qbsim_gemv_x_rows(map, Z, zs, N, Z, z1);
+    qbsim_sparse_apply(&E->wmap, sub ? E->sws : E->sw, zs + N, Z - N, z1 + N);
     for (k = 0; k < md->nev; ++k) { /* the slope rows are h g' of the check interval */
         const double *rg = md->gz + 2 * k * Z, *rd = rg + Z;
         if (!kept) {
-            ev->g[k] = qbsim_dot(rg, zs, Z);
-            ev->d[k] = qbsim_dot(rd, zs, Z);
+            ev->g[k] = qbsim_dot(rg, zs, E->zg);
+            ev->d[k] = qbsim_dot(rd, zs, E->zg);
         }
         *inside &= ev->g[k] > 0.0;
         if (ok) {
             const double g0 = ev->g[k], m0 = sl * ev->d[k];
-            const double g1 = g1s[k] = qbsim_dot(rg, z1, Z), m1 = sl * (d1s[k] = qbsim_dot(rd, z1, Z));
+            const double g1 = g1s[k] = qbsim_dot(rg, z1, E->zg), m1 = sl * (d1s[k] = qbsim_dot(rd, z1, E->zg));
             ok = g0 > 0.0 && g1 > 0.0 &&
                  hermite_clear(g0, m0, g1, m1, QBSIM_EXPO_MARGIN * (fabs(g0) + fabs(g1) + fabs(m0) + fabs(m1)));
         }
@@ -227,10 +269,9 @@ static void advance_inputs(const qbsim_expo_side *E, double *z, const double *sw
 {
     const int N = E->N, nw = E->P - N;
     double w1[QBSIM_EXPO_MAXW];
-    int o, r;
+    int r;
     for (r = 0; r < reps; ++r) {
-        for (o = 0; o < nw; ++o)
-            w1[o] = qbsim_dot(sw + o * nw, z + N, nw);
+        qbsim_sparse_apply(&E->wmap, sw, z + N, nw, w1);
         memcpy(z + N, w1, sizeof(double) * (size_t)nw);
     }
 }

@@ -170,7 +170,8 @@ int qbsim_expo_exact(qb_sim *s, int side, double *z, double *t, double tb)
             big[o] = fabs(v[0][o]);
         for (j = 0; j + 1 < n; ++j) { /* v_{j+1} = H M v_j / (j + 1) */
             const double f = H / (double)(j + 1);
-            qbsim_gemv_cols(md->mz, v[j], Z, Z, v[j + 1]);
+            qbsim_gemv_x_rows(md->mz, Z, v[j], N, md->mx, v[j + 1]); /* X: M's rows of X */
+            qbsim_sparse_apply(&E->wgen, md->mz, v[j] + N, Z - N, v[j + 1] + N); /* w: S w */
             for (o = 0; o < Z; ++o) {
                 const double a = fabs(v[j + 1][o] *= f);
                 big[o] = a > big[o] ? a : big[o];
@@ -185,14 +186,14 @@ int qbsim_expo_exact(qb_sim *s, int side, double *z, double *t, double tb)
             double csum = 0.0;
             int nk;
             for (j = 0; j < n; ++j) {
-                c[j] = qbsim_dot(rg, v[j], Z);
+                c[j] = qbsim_dot(rg, v[j], E->zg);
                 csum += fabs(c[j]);
             }
             /* the polynomial's tail below 2^-60 of its size on [0, 1] left out: the scan and
              * the root evaluate it often, and its terms fall as (rho H)^j / j! */
             for (nk = n; nk > 2 && fabs(c[nk - 1]) <= 0x1p-60 * csum; --nk)
                 ;
-            for (o = 0; o < Z; ++o) /* g(0)'s rounding scale */
+            for (o = 0; o < E->zg; ++o) /* g(0)'s rounding scale */
                 scale += fabs(rg[o] * v[0][o]);
             /* after an event, the boundary just crossed starts the new mode at zero (to the
              * root's rounding: 1e-15 of the span times the slope, and g's own) */

@@ -786,6 +786,7 @@ void qbsim_expo_init(qb_sim *s)
                     E->on = 0;
             }
         }
+        qbsim_expo_patterns(E);
         for (k = 0; k < QBSIM_EXPO_NODES; ++k) /* w_k(0) = k! c_k */
             for (j = 0; j < QBSIM_EXPO_NODES; ++j) {
                 double fact = 1.0;

@@ -99,6 +99,13 @@ typedef struct {
  * interpolation error (rho h)^4 / 384 at rho h = QBSIM_EXPO_THETA */
 #define QBSIM_EXPO_MARGIN (2.0 * QBSIM_EXPO_THETA * QBSIM_EXPO_THETA * QBSIM_EXPO_THETA * QBSIM_EXPO_THETA / 384.0)
 #define QBSIM_EXPO_MAXW (3 + QBSIM_EXPO_NODES) /* the inputs' generator: 1, u, lag, chain */
+/* The nonzeros of an n x n block by rows (qbsim_sparse_apply): nonzero t, of row row[t], at
+ * offset off[t] of the matrix's storage, multiplies x[idx[t]]. */
+typedef struct {
+    int nnz;
+    short off[QBSIM_EXPO_MAXW * QBSIM_EXPO_MAXW];
+    signed char row[QBSIM_EXPO_MAXW * QBSIM_EXPO_MAXW], idx[QBSIM_EXPO_MAXW * QBSIM_EXPO_MAXW];
+} qbsim_sparse_rows;
 typedef struct {
     int ok;      /* the mode is linear and its maps are built */
     int nc, nev; /* check intervals (0: no event functions), event functions */
@@ -116,6 +123,7 @@ typedef struct {
                   * and the excursion bound's row W over q: |g(t) - g(0)| <= W . |q| on [0, Ts] */
     int ef[2 * QBSIM_EXPO_NEV]; /* the (at most two) functionals event k reads (-1: none) */
     double *mz;  /* workspace, Z x Z by columns: M itself (the exact events' series) */
+    int mx;      /* the columns of M's rows of X up to its last nonzero (the rest are zero) */
     int kt;      /* terms of that series over a sub-interval (0: no exact events) */
     int em[QBSIM_EXPO_NEV], env[QBSIM_EXPO_NEV]; /* event k flips Dormand-Prince's mode em[k]
                   * (sim_ode.c MODE_*; -1: none of its modes, tanh's saturation) to env[k] */
@@ -128,6 +136,9 @@ typedef struct {
     int on_grid, exact_poly; /* the nodes are grid points; the input is a polynomial itself */
     double sw[QBSIM_EXPO_MAXW * QBSIM_EXPO_MAXW]; /* e^{S h}: the inputs w over an interval */
     double sws[QBSIM_EXPO_MAXW * QBSIM_EXPO_MAXW]; /* e^{S h / QBSIM_EXPO_NSUB} */
+    qbsim_sparse_rows wmap; /* the nonzeros of sw and sws (row-major nw x nw) */
+    qbsim_sparse_rows wgen; /* those of S, the rows and columns of w in any mode's mz */
+    int zg; /* the event rows over z (md->gz) are zero from entry zg on, in every mode */
     double chain[QBSIM_EXPO_NODES][QBSIM_EXPO_NODES]; /* w_k(0) = chain[k] . e_nodes */
     int node_j[QBSIM_EXPO_NODES], chk_j[QBSIM_EXPO_RCHK]; /* grid index, or -1: evaluate */
     double node_v[QBSIM_EXPO_NODES], chk_v[QBSIM_EXPO_RCHK];
@@ -307,6 +318,29 @@ QBSIM_KERNEL void qbsim_gemv_cols_ld(const double *A, int lda, const double *x, 
 QBSIM_KERNEL void qbsim_gemv_cols(const double *A, const double *x, int nr, int nc, double *y)
 {
     qbsim_gemv_cols_ld(A, nr, x, nr, nc, y);
+}
+
+/* y = A x over a fixed sparsity pattern of A (qbsim_sparse_rows, found at init): y[o] is
+ * the sum of row o's nonzeros A[off] x[idx], in the order stored.  Why: the accelerator's
+ * inputs w of z = [X, w] move by the inputs' own generator S (1 and u constant, the lag's
+ * decay, the operator's chain a shift), so e^{S h} is mostly zeros and S at most one entry
+ * a row; a dense product over them was most of an event's arithmetic. */
+QBSIM_KERNEL void qbsim_sparse_apply(const qbsim_sparse_rows *sp, const double *A, const double *x, int n, double *y)
+{
+    int o, t;
+    for (o = 0; o < n; ++o)
+        y[o] = 0.0;
+    for (t = 0; t < sp->nnz; ++t)
+        y[sp->row[t]] += A[sp->off[t]] * x[sp->idx[t]];
+}
+
+/* The rows of X of a map over z = [X, w] (the first N of Z rows, by columns, leading
+ * dimension Z): qbsim_gemv_cols_ld over rows 0 .. min(Z, 4 ceil(N / 4)) - 1, its blocks of
+ * four rows; the rows of w it adds (y[N] ..) are the caller's to overwrite. */
+QBSIM_KERNEL void qbsim_gemv_x_rows(const double *A, int Z, const double *x, int N, int nc, double *y)
+{
+    const int nr = (N + 3) / 4 * 4;
+    qbsim_gemv_cols_ld(A, Z, x, nr < Z ? nr : Z, nc, y);
 }
 
 /* Regula falsi with the Illinois modification on a bracket [a, b] whose end b satisfies the
@@ -647,6 +681,9 @@ QBSIM_INTERNAL int qbsim_ode_span(qb_sim *s, int side, double *X, double t0, dou
 /* Flip Dormand-Prince's mode m (MODE_*) of the held modes `mode` to nv at the state X, as
  * its event handling does (sim_ode.c). */
 QBSIM_INTERNAL void qbsim_flip_mode(const qb_sim *s, int side, int *mode, int m, int nv, const double *X);
+/* sim_expo.c: the side's sparsity patterns (wmap, wgen, zg, each mode's mx), from its
+ * built modes and input maps. */
+QBSIM_INTERNAL void qbsim_expo_patterns(qbsim_expo_side *E);
 /* The accelerator's mode slot of the side's held modes at z (sim_expo.c). */
 QBSIM_INTERNAL int qbsim_expo_slot(const qb_sim *s, int side, const double *z);
 /* The exact events of a sub-interval [*t, tb] from z (sim_expo_event.c): 1 when z is the

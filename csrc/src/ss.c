@@ -30,36 +30,51 @@ void qb_ss_reset(qb_ss *blk)
         blk->state[i] = 0.0;
 }
 
+/* Row r of [M N] [x; y] (M: nx columns, N: ny columns, row-major) and row r + 1 when two:
+ * each row's sum in the order of the one-row form (x's terms, then y's), so the pair is
+ * bit for bit two single rows; together they share the loads of x and y and their loop,
+ * and the two sums are independent chains (the rows are short: the loop's overhead and the
+ * adds' latency, not the multiplies, set the time). */
+static inline void rows_times(const double *restrict M, const double *restrict N, int r, int two, int nx, int ny,
+                       const double *restrict x, const double *restrict y, double *restrict out)
+{
+    const double *restrict a0 = M + r * nx, *restrict b0 = N + r * ny;
+    double acc0 = 0.0, acc1 = 0.0;
+    int j;
+    if (two) {
+        const double *restrict a1 = a0 + nx, *restrict b1 = b0 + ny;
+        for (j = 0; j < nx; ++j) {
+            acc0 += a0[j] * x[j];
+            acc1 += a1[j] * x[j];
+        }
+        for (j = 0; j < ny; ++j) {
+            acc0 += b0[j] * y[j];
+            acc1 += b1[j] * y[j];
+        }
+        out[r + 1] = acc1;
+    } else {
+        for (j = 0; j < nx; ++j)
+            acc0 += a0[j] * x[j];
+        for (j = 0; j < ny; ++j)
+            acc0 += b0[j] * y[j];
+    }
+    out[r] = acc0;
+}
+
 void qb_ss_step(qb_ss *blk, const double *y, double *v)
 {
     /* Local restrict pointers: the outputs (v, the scratch) never overlap the coefficients
      * or the inputs, and saying so lets the compiler keep the row pointers and x, y in
      * registers instead of reloading them after every store. */
     const int n = blk->n_states, m = blk->n_in, p = blk->n_out;
-    const double *restrict A = blk->A, *restrict B = blk->B;
-    const double *restrict C = blk->C, *restrict D = blk->D;
     double *restrict x = blk->state;
     double *restrict x_next = blk->state + n; /* scratch: x stays intact until all rows are done */
-    int i, j;
+    int i;
 
-    for (i = 0; i < p; ++i) {
-        const double *restrict c = C + i * n, *restrict d = D + i * m;
-        double acc = 0.0;
-        for (j = 0; j < n; ++j)
-            acc += c[j] * x[j];
-        for (j = 0; j < m; ++j)
-            acc += d[j] * y[j];
-        v[i] = acc;
-    }
-    for (i = 0; i < n; ++i) {
-        const double *restrict a = A + i * n, *restrict b = B + i * m;
-        double acc = 0.0;
-        for (j = 0; j < n; ++j)
-            acc += a[j] * x[j];
-        for (j = 0; j < m; ++j)
-            acc += b[j] * y[j];
-        x_next[i] = acc;
-    }
+    for (i = 0; i < p; i += 2) /* v = C x + D y, two rows at a time */
+        rows_times(blk->C, blk->D, i, i + 1 < p, n, m, x, y, v);
+    for (i = 0; i < n; i += 2) /* x_next = A x + B y */
+        rows_times(blk->A, blk->B, i, i + 1 < n, n, m, x, y, x_next);
     for (i = 0; i < n; ++i)
         x[i] = x_next[i];
 }
