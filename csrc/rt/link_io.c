@@ -341,6 +341,7 @@ void qb_rt_link_drain(qb_rt_runner *r, int64_t mono)
                     r->max_abs_remote_f = fabs(fr.payload[i]);
             }
             r->remote_send_ns = fr.send_ns;
+            r->remote_seq = fr.seq;
             r->have_remote = 1;
             qb_hist_add(&r->latency, rx_rt - fr.send_ns);
         }

@@ -143,6 +143,7 @@ typedef struct {
     int act[QB_SAFETY_MAX_ACT];                                      /* QB_HW_* side of each actuator */
     uint64_t saturated, rate_limited; /* periods with the status bit (whole run) */
     int64_t peer_send_ns; /* the peer's send time of the value checked last (0: none yet) */
+    uint64_t peer_seq;    /* and its sequence number (one per period of the peer's loop) */
     double peer_step_base[QB_SAFETY_MAX_SENSORS]; /* peer step limits per period of the peer's stream */
     /* the fault, when one stopped the run */
     int fault;          /* QB_FAULT_* */
@@ -189,6 +190,7 @@ typedef struct {
     uint64_t kernel_drops;    /* datagrams the kernel dropped on a full receive queue (SO_RXQ_OVFL; link_io.c) */
     double remote[QB_LINK_MAX_PAYLOAD]; /* last accepted peer values */
     int64_t remote_send_ns;
+    uint64_t remote_seq; /* the last accepted frame's sequence number */
     int have_remote, have_kernel_ts;
     double max_abs_remote, max_abs_remote_f;
     qb_rt_event events[QB_RT_MAX_EVENTS];

@@ -122,18 +122,31 @@ int qb_rt_safety_sensors(qb_rt_runner *r, const double *z, int peer_continuous)
     if (S->peer_cfg.n_sensors == 0)
         return QB_FAULT_NONE;
     /* The step limit holds per period of the peer's stream: a frame after lost or late ones
-     * spans n = ceil(dt / period) periods of the peer's clock since the value checked last
-     * and may move n times as far (a genuine 16 ms gap under the watchdog's timeout moved th
-     * by 0.05 rad and faulted a good run).  The block reads its configuration at each check,
+     * spans n periods since the value checked last and may move n times as far (a genuine
+     * 16 ms gap under the watchdog's timeout moved th by 0.05 rad and faulted a good run).
+     * n is the larger of two counts: the peer's clock, ceil(dt / period) of the send times
+     * (a device moves in wall time, also while the peer's loop stalls), and the peer's
+     * periods, the sequence numbers' difference (one frame per period of its loop: a loop
+     * that catches up on late periods samples several within one period of wall time, and a
+     * simulated device moves one period per sample; by the clock alone 4 such periods after a
+     * lost frame were n = 1 and faulted a good run).  The periods' count is capped at the
+     * watchdog's timeout in periods: a gap longer than that is a new start (SAFE first,
+     * below), not a span of the stream.  The block reads its configuration at each check,
      * so the runner scales the limits it owns; n = 1 when no new frame came. */
     {
         double n = 1.0;
         if (r->have_remote && S->peer_send_ns != 0 && r->remote_send_ns > S->peer_send_ns)
             n = ceil((double)(r->remote_send_ns - S->peer_send_ns) / (1e9 * r->opt.period_s) - 1e-6);
+        if (r->have_remote && S->peer_send_ns != 0 && r->remote_seq > S->peer_seq) {
+            const double np = fmin((double)(r->remote_seq - S->peer_seq), ceil(r->opt.wd_timeout_s / r->opt.period_s));
+            n = fmax(n, np);
+        }
         if (n < 1.0)
             n = 1.0;
-        if (r->have_remote)
+        if (r->have_remote) {
             S->peer_send_ns = r->remote_send_ns;
+            S->peer_seq = r->remote_seq;
+        }
         for (i = 0; i < S->peer_cfg.n_sensors; ++i)
             S->peer_cfg.sensor_step_max[i] = S->peer_step_base[i] * n; /* inf stays inf */
     }

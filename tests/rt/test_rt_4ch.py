@@ -60,7 +60,12 @@ def test_4ch_two_processes_track_and_send_position_and_force(procs, setup, tmp_p
         # the peer's force estimate arrived and is a torque of the motion's size (N m), not 0
         assert 1e-4 < link["max_abs_remote_force"] < 1.0, link
         assert link["max_abs_remote_position"] < 0.55
-        assert t["samples"] > 10000 and t["rms_master"] > 0.25
+        # every RUNNING period after each resume's settle is tracked (how many are RUNNING
+        # depends on the machine: the other process starts later on a loaded one), and
+        # enough of them for the rms
+        settle = round(t["settle_s"] * 1e9 / d["period_ns"])
+        assert t["samples"] >= d["steps"] - wd["safe_steps"] - wd["resumes"] * settle, (t, wd)
+        assert t["samples"] > 2000 and t["rms_master"] > 0.25
         assert t["rms_error"] < 0.02 * t["rms_master"], t
 
 

@@ -269,6 +269,57 @@ def test_link_values_are_checked_too(tmp_path):
     assert s["watchdog"]["resumes"] >= 1 and "FAULT sensor_step: th_m changed by" in err
 
 
+def test_link_step_limit_counts_the_peer_periods(tmp_path):
+    """A frame whose sequence number is n past the one checked last spans n periods of the
+    peer's loop, also when its send time is within one period of the last one (a loop that
+    catches up on late periods samples several within one period of wall time; by the send
+    times alone that was n = 1, and a genuine lossy run faulted): its position may move n
+    step limits.  Here the frames come in pairs 1 ms apart, the second claiming a send time
+    100 us after the first and a sequence number 8 on, and moving 0.3 rad (6 limits of
+    0.05 rad per period, under 8): no fault, every frame accepted.  Then one frame 8 on
+    that moves 1.0 rad (20 limits): FAULT sensor_step (link) with that value, exit status 5
+    -- the periods' count loosens the limit only as far as the periods go."""
+    key = make_key(tmp_path / "k.key")
+    kb = key.read_bytes()
+    ps, peer = free_port(), free_port()
+    stats = tmp_path / "s.json"
+    p = subprocess.Popen([str(rt_binary()), "--coef", str(_coef(tmp_path)), "--role", "slave", "--bind",
+                          f"{LOOPBACK}:{ps}", "--peer", f"{LOOPBACK}:{peer}", "--key-file", str(key), "--duration", "5",
+                          "--quiet", "--stats-json", str(stats), "--sim", "environment.type=none"],
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    pos, pairs = 0.3, 40
+    try:
+        sock.bind((LOOPBACK, peer))
+        time.sleep(0.2)
+        seq = time.time_ns()
+        for _ in range(pairs):
+            t_a = time.time_ns()
+            seq += 1
+            sock.sendto(frame(kb, 0, seq, t_a, [pos]), (LOOPBACK, ps))
+            time.sleep(0.001)
+            seq += 8
+            pos = 0.6 if pos == 0.3 else 0.3
+            sock.sendto(frame(kb, 0, seq, t_a + 100_000, [pos]), (LOOPBACK, ps))
+            time.sleep(0.002)
+        t_a = time.time_ns()
+        sock.sendto(frame(kb, 0, seq + 1, t_a, [pos]), (LOOPBACK, ps))
+        time.sleep(0.001)
+        sock.sendto(frame(kb, 0, seq + 9, t_a + 100_000, [pos + 1.0]), (LOOPBACK, ps))
+        out, err = p.communicate(timeout=20)
+    finally:
+        sock.close()
+        if p.poll() is None:
+            p.kill()
+            p.communicate()
+    assert p.returncode == 5, err
+    s = load_json(stats)
+    f = s["fault"]
+    assert f["reason"] == "sensor_step" and f["where"] == "link" and f["signal"] == "th_m", f
+    assert abs(f["value"] - 1.0) < 1e-12, f
+    assert s["link"]["accepted"] == 2 * pairs + 2, s["link"]
+
+
 def _coef(tmp_path):
     from qbilateral.rt import coef_text, design_document
 
