@@ -135,7 +135,14 @@ class DeviceSide:
     def state_space(self):
         """``(A, B, C, D)`` as float arrays: ``x' = A x + B u``, ``y = C x + D u`` with
         ``u = [tau, tau_ext]`` [N m] and ``y = [th_enc, th_contact, om_contact, acc]``
-        [rad, rad, rad/s, rad/s^2]; the states are :meth:`state_names`."""
+        [rad, rad, rad/s, rad/s^2]; the states are :meth:`state_names`.  Fresh copies of
+        the side's matrices, which are formed once (in exact arithmetic, then rounded): a
+        simulation asks for them on every run, and forming them was a third of its Python
+        set-up for a two-inertia side."""
+        return tuple(M.copy() for M in self._float_matrices)
+
+    @cached_property
+    def _float_matrices(self):
         return tuple(np.array([[float(x) for x in row] for row in M], dtype=float) for M in self._exact_matrices())
 
     @cached_property
