@@ -99,39 +99,47 @@ double qb_plant_friction(const qb_plant *b, const double *x, int region)
     return region == 0 ? p->coulomb * (v * b->inv_vc) : (double)region * p->coulomb;
 }
 
-double qb_plant_output(const qb_plant *b, const double *x, int o, double tau_net, double tau_ext)
+/* s0 + sum_i c_i x_i over n terms, in order.  Called with n a constant for the usual
+ * blocks (a rigid rotor: 2 states, a two-inertia joint: 4), which the compiler unrolls:
+ * these rows are called every period and at every stage, and a loop of two terms is
+ * mostly its own overhead. */
+static inline double row_dot(double s0, const double *c, const double *x, int n)
 {
-    const int n = b->n;
-    const double *c = b->p->C + o * n;
-    double s = 0.0;
+    double s = s0;
     int i;
     for (i = 0; i < n; ++i)
         s += c[i] * x[i];
-    return s + (b->p->D[2 * o] * tau_net + b->p->D[2 * o + 1] * tau_ext);
+    return s;
+}
+
+static inline double row_dot_sized(double s0, const double *c, const double *x, int n)
+{
+    switch (n) {
+    case 2: return row_dot(s0, c, x, 2);
+    case 4: return row_dot(s0, c, x, 4);
+    default: return row_dot(s0, c, x, n);
+    }
+}
+
+double qb_plant_output(const qb_plant *b, const double *x, int o, double tau_net, double tau_ext)
+{
+    const int n = b->n;
+    return row_dot_sized(0.0, b->p->C + o * n, x, n) + (b->p->D[2 * o] * tau_net + b->p->D[2 * o + 1] * tau_ext);
 }
 
 double qb_plant_contact_torque(const qb_plant *b, const double *x, double tau_net, double F)
 {
     const double Jh = b->p->contact_inertia;
-    double s = 0.0;
-    int i;
     if (Jh == 0.0)
         return F;
-    for (i = 0; i < b->n; ++i)
-        s += b->ca[i] * x[i];
-    return (F - Jh * (s + b->cb[0] * tau_net)) * b->inv_mass;
+    return (F - Jh * (row_dot_sized(0.0, b->ca, x, b->n) + b->cb[0] * tau_net)) * b->inv_mass;
 }
 
 void qb_plant_deriv(const qb_plant *b, const double *x, double tau_net, double tau_ext, double *dx)
 {
     const qb_plant_params *p = b->p;
     const int n = b->n;
-    int i, j;
-    for (i = 0; i < n; ++i) {
-        const double *a = p->A + i * n;
-        double s = p->B[2 * i] * tau_net + p->B[2 * i + 1] * tau_ext;
-        for (j = 0; j < n; ++j)
-            s += a[j] * x[j];
-        dx[i] = s;
-    }
+    int i;
+    for (i = 0; i < n; ++i)
+        dx[i] = row_dot_sized(p->B[2 * i] * tau_net + p->B[2 * i + 1] * tau_ext, p->A + i * n, x, n);
 }

@@ -217,10 +217,11 @@ typedef struct {
  * linear mode's region (every g > 0 there: the event, if any, lies ahead), 0 when not (a
  * non-linear mode, or tanh off its saturation: Dormand-Prince's ground).  ev: the values
  * at z if kept for its slot (else formed), then those at the interval's end (or at z). */
-static int map_interval(qb_sim *s, int side, double *z, int sub, int *inside, event_values *ev)
+QBSIM_KERNEL int map_interval_n(qb_sim *s, int side, double *z, int sub, int *inside, event_values *ev, int N, int Z,
+                                int zg)
 {
     const qbsim_expo_side *E = &s->expo[side];
-    const int N = E->N, Z = E->P, slot = mode_slot(s, side, z);
+    const int slot = mode_slot(s, side, z);
     const qbsim_expo_mode *md = &E->mode[slot];
     const double *map = sub ? md->es : md->eh, sl = sub ? 1.0 / QBSIM_EXPO_NSUB : 1.0; /* (exact) */
     double zs[ZMAX], z1[ZMAX], g1s[QBSIM_EXPO_NEV], d1s[QBSIM_EXPO_NEV]; /* zs: X - X_ref */
@@ -238,13 +239,13 @@ static int map_interval(qb_sim *s, int side, double *z, int sub, int *inside, ev
     for (k = 0; k < md->nev; ++k) { /* the slope rows are h g' of the check interval */
         const double *rg = md->gz + 2 * k * Z, *rd = rg + Z;
         if (!kept) {
-            ev->g[k] = qbsim_dot(rg, zs, E->zg);
-            ev->d[k] = qbsim_dot(rd, zs, E->zg);
+            ev->g[k] = qbsim_dot(rg, zs, zg);
+            ev->d[k] = qbsim_dot(rd, zs, zg);
         }
         *inside &= ev->g[k] > 0.0;
         if (ok) {
             const double g0 = ev->g[k], m0 = sl * ev->d[k];
-            const double g1 = g1s[k] = qbsim_dot(rg, z1, E->zg), m1 = sl * (d1s[k] = qbsim_dot(rd, z1, E->zg));
+            const double g1 = g1s[k] = qbsim_dot(rg, z1, zg), m1 = sl * (d1s[k] = qbsim_dot(rd, z1, zg));
             ok = g0 > 0.0 && g1 > 0.0 &&
                  hermite_clear(g0, m0, g1, m1, QBSIM_EXPO_MARGIN * (fabs(g0) + fabs(g1) + fabs(m0) + fabs(m1)));
         }
@@ -261,6 +262,22 @@ static int map_interval(qb_sim *s, int side, double *z, int sub, int *inside, ev
     memcpy(ev->d, d1s, sizeof d1s);
     ++s->n_ode[side][0]; /* one exact step of the interval */
     return 1;
+}
+
+/* map_interval_n with the usual sides' sizes as constants (as qbsim_expo_period's): a rigid
+ * rotor with its filter (N = 3) or a two-inertia joint (N = 5), with the operator's six
+ * nodes or without, and the event rows' usual length (the states, 1, u, the lag, and the
+ * operator input's first node where it reaches the event's functional: qbsim_expo_patterns). */
+static int map_interval(qb_sim *s, int side, double *z, int sub, int *inside, event_values *ev)
+{
+    const qbsim_expo_side *E = &s->expo[side];
+    switch (E->N * 10000 + E->P * 100 + E->zg) {
+    case 30606: return map_interval_n(s, side, z, sub, inside, ev, 3, 6, 6);
+    case 31207: return map_interval_n(s, side, z, sub, inside, ev, 3, 12, 7);
+    case 50808: return map_interval_n(s, side, z, sub, inside, ev, 5, 8, 8);
+    case 51408: return map_interval_n(s, side, z, sub, inside, ev, 5, 14, 8);
+    default: return map_interval_n(s, side, z, sub, inside, ev, E->N, E->P, E->zg);
+    }
 }
 
 /* The inputs w of z = [X, w] over reps spans of sw (e^{S h}: the interval's or the

@@ -148,10 +148,9 @@ static double first_root(const double *c, int n, double tol0)
     return 2.0;
 }
 
-int qbsim_expo_exact(qb_sim *s, int side, double *z, double *t, double tb)
+QBSIM_KERNEL int exact_n(qb_sim *s, int side, double *z, double *t, double tb, int N, int Z, int zg)
 {
     qbsim_expo_side *E = &s->expo[side];
-    const int N = E->N, Z = E->P;
     int ev;
     for (ev = 0; ev <= QBSIM_EVENT_MAX; ++ev) {
         /* the held mode (a tanh mode's slot is chosen by the sign of its velocity: whether the
@@ -186,14 +185,14 @@ int qbsim_expo_exact(qb_sim *s, int side, double *z, double *t, double tb)
             double csum = 0.0;
             int nk;
             for (j = 0; j < n; ++j) {
-                c[j] = qbsim_dot(rg, v[j], E->zg);
+                c[j] = qbsim_dot(rg, v[j], zg);
                 csum += fabs(c[j]);
             }
             /* the polynomial's tail below 2^-60 of its size on [0, 1] left out: the scan and
              * the root evaluate it often, and its terms fall as (rho H)^j / j! */
             for (nk = n; nk > 2 && fabs(c[nk - 1]) <= 0x1p-60 * csum; --nk)
                 ;
-            for (o = 0; o < E->zg; ++o) /* g(0)'s rounding scale */
+            for (o = 0; o < zg; ++o) /* g(0)'s rounding scale */
                 scale += fabs(rg[o] * v[0][o]);
             /* after an event, the boundary just crossed starts the new mode at zero (to the
              * root's rounding: 1e-15 of the span times the slope, and g's own) */
@@ -233,4 +232,17 @@ int qbsim_expo_exact(qb_sim *s, int side, double *z, double *t, double tb)
             return 1;
     }
     return 0;
+}
+
+/* exact_n with the usual sides' sizes as constants (as sim_expo.c's map_interval). */
+int qbsim_expo_exact(qb_sim *s, int side, double *z, double *t, double tb)
+{
+    const qbsim_expo_side *E = &s->expo[side];
+    switch (E->N * 10000 + E->P * 100 + E->zg) {
+    case 30606: return exact_n(s, side, z, t, tb, 3, 6, 6);
+    case 31207: return exact_n(s, side, z, t, tb, 3, 12, 7);
+    case 50808: return exact_n(s, side, z, t, tb, 5, 8, 8);
+    case 51408: return exact_n(s, side, z, t, tb, 5, 14, 8);
+    default: return exact_n(s, side, z, t, tb, E->N, E->P, E->zg);
+    }
 }

@@ -61,12 +61,13 @@ static inline void rows_times(const double *restrict M, const double *restrict N
     out[r] = acc0;
 }
 
-void qb_ss_step(qb_ss *blk, const double *y, double *v)
+/* The step with the sizes as arguments: inlined below with constants for the sizes the
+ * controller presets make, so that the compiler unrolls the short rows. */
+static inline void step_sized(qb_ss *blk, const double *y, double *v, int n, int m, int p)
 {
     /* Local restrict pointers: the outputs (v, the scratch) never overlap the coefficients
      * or the inputs, and saying so lets the compiler keep the row pointers and x, y in
      * registers instead of reloading them after every store. */
-    const int n = blk->n_states, m = blk->n_in, p = blk->n_out;
     double *restrict x = blk->state;
     double *restrict x_next = blk->state + n; /* scratch: x stays intact until all rows are done */
     int i;
@@ -77,6 +78,21 @@ void qb_ss_step(qb_ss *blk, const double *y, double *v)
         rows_times(blk->A, blk->B, i, i + 1 < n, n, m, x, y, x_next);
     for (i = 0; i < n; ++i)
         x[i] = x_next[i];
+}
+
+void qb_ss_step(qb_ss *blk, const double *y, double *v)
+{
+    const int n = blk->n_states, m = blk->n_in, p = blk->n_out;
+    /* the presets' controllers (two outputs: the two torques): 2ch-miso 2 states on one
+     * input, 4ch-dob 4 on two, 2ch-mimo 5 on two, 2ch-mimo-divided 11 on four; bit for bit
+     * the general form (the same sums in the same order) */
+    switch (p == 2 ? n * 100 + m : -1) {
+    case 201: step_sized(blk, y, v, 2, 1, 2); break;
+    case 402: step_sized(blk, y, v, 4, 2, 2); break;
+    case 502: step_sized(blk, y, v, 5, 2, 2); break;
+    case 1104: step_sized(blk, y, v, 11, 4, 2); break;
+    default: step_sized(blk, y, v, n, m, p); break;
+    }
 }
 
 void qb_ss_process(qb_ss *blk, const double *y, double *v, long n_samples)
