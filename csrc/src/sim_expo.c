@@ -485,27 +485,14 @@ QBSIM_KERNEL int period_core(qb_sim *s, int side, const qbsim_expo_mode *md, int
     return (int)excursion_open(md, N, P, E->n_e, s->ode_x[side], q);
 }
 
-int qbsim_expo_period(qb_sim *s, int side)
+/* The period of a side with N states and q of length P (qbsim_expo_period, below, with the
+ * usual sizes as constants): 1, 0 or -1 as qbsim_expo_period. */
+QBSIM_KERNEL int period_n(qb_sim *s, int side, const qbsim_expo_mode *md, int N, int P)
 {
     qbsim_expo_side *E = &s->expo[side];
-    const int N = E->N, P = E->P;
     double q[NX + 3 + QBSIM_EXPO_NODES], X1[NX];
-    const qbsim_expo_mode *md;
-    int i, k, r;
-    if (!E->on)
-        return 0;
-    md = &E->mode[mode_slot(s, side, s->ode_x[side])];
-    if (!md->ok)
-        return 0;
-    /* the usual sides' sizes as constants (a rigid rotor with its filter, N = 3; a
-     * two-inertia joint, N = 5; with the operator's six nodes or without) */
-    switch (N * 100 + P) {
-    case 306: r = period_core(s, side, md, 3, 6, q, X1); break;
-    case 312: r = period_core(s, side, md, 3, 12, q, X1); break;
-    case 508: r = period_core(s, side, md, 5, 8, q, X1); break;
-    case 514: r = period_core(s, side, md, 5, 14, q, X1); break;
-    default: r = period_core(s, side, md, N, P, q, X1); break;
-    }
+    int i, k;
+    const int r = period_core(s, side, md, N, P, q, X1);
     if (r < 0)
         return 0;
     if (r == 0) {
@@ -570,4 +557,24 @@ int qbsim_expo_period(qb_sim *s, int side)
     ++E->n_acc;
     ++s->n_ode[side][0]; /* one exact step of the period (the steps counter: every kind) */
     return 1;
+}
+
+int qbsim_expo_period(qb_sim *s, int side)
+{
+    const qbsim_expo_side *E = &s->expo[side];
+    const qbsim_expo_mode *md;
+    if (!E->on)
+        return 0;
+    md = &E->mode[mode_slot(s, side, s->ode_x[side])];
+    if (!md->ok)
+        return 0;
+    /* the usual sides' sizes as constants (a rigid rotor with its filter, N = 3; a
+     * two-inertia joint, N = 5; with the operator's six nodes or without) */
+    switch (E->N * 100 + E->P) {
+    case 306: return period_n(s, side, md, 3, 6);
+    case 312: return period_n(s, side, md, 3, 12);
+    case 508: return period_n(s, side, md, 5, 8);
+    case 514: return period_n(s, side, md, 5, 14);
+    default: return period_n(s, side, md, E->N, E->P);
+    }
 }
