@@ -512,9 +512,7 @@ static void log_values(qb_sim *s, double v[QB_LOG_N_SIGNALS])
         /* the contact points (= the rotors for a rigid side), where operator and wall act */
         double th_c[2], om_c[2];
         for (i = 0; i < 2; ++i) { /* (the adaptive slave's also decides contact) */
-            th_c[i] = s->adaptive && (i == S || (m >> QB_LOG_TH_M) & 1u)
-                          ? qb_plant_output(&s->plant[i], s->ode_x[i], QB_PLANT_OUT_TH_CONTACT, 0.0, 0.0)
-                          : s->th[i];
+            th_c[i] = s->adaptive ? s->thc[i] : s->th[i];
             om_c[i] = s->om[i];
         }
         v[QB_LOG_TH_M] = th_c[M];

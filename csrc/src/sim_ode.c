@@ -490,15 +490,23 @@ static int side_period(qb_sim *s, int side)
     return dp_span(s, side, s->ode_x[side], 0.0, s->p->ts);
 }
 
+/* th, om, thc and af of the side from its block's state (the mirror, sim_internal.h). */
+static void mirror(qb_sim *s, int side)
+{
+    const qb_plant *b = &s->plant[side];
+    s->th[side] = qb_plant_output(b, s->ode_x[side], QB_PLANT_OUT_TH_ENC, 0.0, 0.0);
+    s->om[side] = qb_plant_output(b, s->ode_x[side], QB_PLANT_OUT_OM_CONTACT, 0.0, 0.0);
+    s->thc[side] = s->thc_is_enc[side] ? s->th[side]
+                                       : qb_plant_output(b, s->ode_x[side], QB_PLANT_OUT_TH_CONTACT, 0.0, 0.0);
+    s->af[side] = s->ode_x[side][b->n];
+}
+
 int qbsim_integrate_adaptive(qb_sim *s)
 {
     int side, rc = 0;
     for (side = 0; side < 2; ++side) {
-        const qb_plant *b = &s->plant[side];
         rc |= side_period(s, side);
-        s->th[side] = qb_plant_output(b, s->ode_x[side], QB_PLANT_OUT_TH_ENC, 0.0, 0.0);
-        s->om[side] = qb_plant_output(b, s->ode_x[side], QB_PLANT_OUT_OM_CONTACT, 0.0, 0.0);
-        s->af[side] = s->ode_x[side][b->n];
+        mirror(s, side);
     }
     return rc != 0 ? QB_ESTEPS : QB_OK;
 }
@@ -513,9 +521,17 @@ void qbsim_adaptive_init(qb_sim *s)
         const int held[N_MODES] = {0, 0, 0};
         memset(s->ode_x[side], 0, sizeof s->ode_x[side]);
         memcpy(s->ode_x[side], s->plant_par[side].x0, sizeof(double) * (size_t)b->n);
-        s->th[side] = qb_plant_output(b, s->ode_x[side], QB_PLANT_OUT_TH_ENC, 0.0, 0.0);
-        s->om[side] = qb_plant_output(b, s->ode_x[side], QB_PLANT_OUT_OM_CONTACT, 0.0, 0.0);
+        { /* th_contact is th_enc where their rows are the same (a rigid rotor) */
+            const qb_plant_params *pp = b->p;
+            const double *ce = pp->C + QB_PLANT_OUT_TH_ENC * b->n, *cc = pp->C + QB_PLANT_OUT_TH_CONTACT * b->n;
+            int i, same = pp->D[2 * QB_PLANT_OUT_TH_ENC] == pp->D[2 * QB_PLANT_OUT_TH_CONTACT] &&
+                          pp->D[2 * QB_PLANT_OUT_TH_ENC + 1] == pp->D[2 * QB_PLANT_OUT_TH_CONTACT + 1];
+            for (i = 0; i < b->n; ++i)
+                same &= ce[i] == cc[i];
+            s->thc_is_enc[side] = same;
+        }
         /* the filter starts settled on gravity (at rest), as on the fixed-step paths */
+        mirror(s, side);
         s->af[side] = qb_accel_true_g(s->acc_k, s->grav, s->phi0, 0.0, s->th[side]);
         s->ode_x[side][b->n] = s->af[side];
         natural_modes(s, side, held, s->ode_x[side], nat);
@@ -535,11 +551,8 @@ double qbsim_adaptive_reaction(qb_sim *s, int side)
     const qb_plant *b = &s->plant[side];
     const double *x = s->ode_x[side];
     double tau_net;
-    if (side == S) { /* the environment's torque on the slave, the clamp included */
-        const double thc = qb_plant_output(b, x, QB_PLANT_OUT_TH_CONTACT, 0.0, 0.0);
-        return thc > s->wall ? qb_env_torque(&s->p->env, thc, qb_plant_output(b, x, QB_PLANT_OUT_OM_CONTACT, 0.0, 0.0))
-                             : 0.0;
-    }
+    if (side == S) /* the environment's torque on the slave, the clamp included (the mirror) */
+        return s->thc[S] > s->wall ? qb_env_torque(&s->p->env, s->thc[S], s->om[S]) : 0.0;
     /* tau_reac_m = -F + Jh th'' = -tau_ext: ext_torque's at t_k, with the operator's signals
      * of grid point 0 (sample() evaluated them at t_k = k Ts, as ext_torque would) */
     tau_net = qb_actuator_output(&s->act[side], s->decay[0]) - qb_plant_friction(b, x, QB_PLANT_REGION_FREE);
