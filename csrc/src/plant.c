@@ -56,6 +56,15 @@ int qb_plant_init(qb_plant *b, const qb_plant_params *p)
     b->n = n;
     b->inv_vc = 1.0 / p->coulomb_velocity;
     b->has_fric = p->coulomb > 0.0 && p->friction_row >= 0;
+    for (j = 0; j < QB_PLANT_N_OUT; ++j) { /* the outputs that are a state (a rigid rotor's) */
+        int unit = -1, ok = p->D[2 * j] == 0.0 && p->D[2 * j + 1] == 0.0;
+        for (i = 0; i < n && ok; ++i)
+            if (p->C[j * n + i] == 1.0 && unit < 0)
+                unit = i;
+            else
+                ok = p->C[j * n + i] == 0.0;
+        b->out_state[j] = ok ? unit : -1;
+    }
     /* om_contact' = c2 x' = (c2 A) x + (c2 B) u */
     for (j = 0; j < n; ++j) {
         double s = 0.0;
@@ -124,6 +133,8 @@ static inline double row_dot_sized(double s0, const double *c, const double *x, 
 double qb_plant_output(const qb_plant *b, const double *x, int o, double tau_net, double tau_ext)
 {
     const int n = b->n;
+    if (b->out_state[o] >= 0) /* the row's sum itself (up to the sign of a zero) */
+        return x[b->out_state[o]];
     return row_dot_sized(0.0, b->p->C + o * n, x, n) + (b->p->D[2 * o] * tau_net + b->p->D[2 * o + 1] * tau_ext);
 }
 

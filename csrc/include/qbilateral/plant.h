@@ -74,6 +74,8 @@ typedef struct {
     /* om_contact' = ca . x + cb[0] (tau - f) + cb[1] tau_ext (om_contact is strictly proper) */
     double ca[QB_PLANT_MAX_STATES], cb[2];
     double inv_mass; /* 1 / (1 + Jh cb[1]) */
+    int out_state[QB_PLANT_N_OUT]; /* output o is the state x[out_state[o]] itself (its row
+                                    * of C a unit vector, of D zero), else -1 */
 } qb_plant;
 
 /** Fill p with the rigid rotor J th'' = tau - B om - tau_c smooth_sign(om) + tau_ext (rotor.h),
