@@ -393,21 +393,14 @@ static inline int hermite_clear(double g0, double m0, double g1, double m1, doub
  * and from the friction's bounds, is certified by this alone: about nev (N + P) products
  * instead of the check points' (nc + 1) 2 nf (P - 1) and their Hermite tests; else only
  * the open events go to the check points. */
-QBSIM_KERNEL unsigned excursion_open(const qbsim_expo_mode *md, int N, int P, int ne, const double *X, const double *q)
+/* excursion_open's test of the mode's nev events, from |xi| (aq, P) and the rounding scale
+ * of xi's terms (xs, N); nev a constant for the usual counts (excursion_open). */
+QBSIM_KERNEL unsigned events_open(const qbsim_expo_mode *md, int N, int P, int nev, const double *X, const double *aq,
+                                  const double *xs)
 {
-    const double *K = md->bw + (size_t)(QBSIM_EXPO_NEV * (N + P));
-    const double e0 = ne > 0 ? q[N + 3] : 0.0;
-    double qt[NX + 3 + QBSIM_EXPO_NODES], xs[NX];
     unsigned open = 0u;
     int k, j;
-    for (j = 0; j < N; ++j) { /* xi = (X0 - X_ref) - K (1, u, e_0), and its rounding's scale */
-        const double kq = K[j] + (K[N + j] * q[N + 1] + K[2 * N + j] * e0);
-        qt[j] = q[j] - kq;
-        xs[j] = fabs(q[j]) + fabs(K[j]) + fabs(K[N + j] * q[N + 1]) + fabs(K[2 * N + j] * e0);
-    }
-    for (j = N; j < P; ++j)
-        qt[j] = j > N + 3 ? q[j] - e0 : q[j];
-    for (k = 0; k < md->nev; ++k) {
+    for (k = 0; k < nev; ++k) {
         const double *row = md->bw + (size_t)(k * (N + P)), *W = row + N;
         double g0 = md->d[k], scale = fabs(md->d[k]), b = 0.0, b1 = 0.0, b2 = 0.0, b3 = 0.0;
         for (j = 0; j < N; ++j) {
@@ -415,18 +408,40 @@ QBSIM_KERNEL unsigned excursion_open(const qbsim_expo_mode *md, int N, int P, in
             scale += fabs(row[j] * X[j]) + W[j] * xs[j];
         }
         for (j = 0; j + 4 <= P; j += 4) { /* in four quarters (four dependency chains) */
-            b += W[j] * fabs(qt[j]);
-            b1 += W[j + 1] * fabs(qt[j + 1]);
-            b2 += W[j + 2] * fabs(qt[j + 2]);
-            b3 += W[j + 3] * fabs(qt[j + 3]);
+            b += W[j] * aq[j];
+            b1 += W[j + 1] * aq[j + 1];
+            b2 += W[j + 2] * aq[j + 2];
+            b3 += W[j + 3] * aq[j + 3];
         }
         for (; j < P; ++j)
-            b += W[j] * fabs(qt[j]);
+            b += W[j] * aq[j];
         b = (b + b1) + (b2 + b3);
         if (!(g0 > b + 16.0 * DBL_EPSILON * scale))
             open |= 1u << k;
     }
     return open;
+}
+
+QBSIM_KERNEL unsigned excursion_open(const qbsim_expo_mode *md, int N, int P, int ne, const double *X, const double *q)
+{
+    const double *K = md->bw + (size_t)(QBSIM_EXPO_NEV * (N + P));
+    const double e0 = ne > 0 ? q[N + 3] : 0.0;
+    double aq[NX + 3 + QBSIM_EXPO_NODES], xs[NX];
+    int j;
+    for (j = 0; j < N; ++j) { /* xi = (X0 - X_ref) - K (1, u, e_0), and its rounding's scale */
+        const double kq = K[j] + (K[N + j] * q[N + 1] + K[2 * N + j] * e0);
+        aq[j] = fabs(q[j] - kq);
+        xs[j] = fabs(q[j]) + fabs(K[j]) + fabs(K[N + j] * q[N + 1]) + fabs(K[2 * N + j] * e0);
+    }
+    for (j = N; j < P; ++j)
+        aq[j] = fabs(j > N + 3 ? q[j] - e0 : q[j]);
+    switch (md->nev) { /* a mode has one to four event functions */
+    case 1: return events_open(md, N, P, 1, X, aq, xs);
+    case 2: return events_open(md, N, P, 2, X, aq, xs);
+    case 3: return events_open(md, N, P, 3, X, aq, xs);
+    case 4: return events_open(md, N, P, 4, X, aq, xs);
+    default: return events_open(md, N, P, md->nev, X, aq, xs);
+    }
 }
 
 /* The period's end state X1 (N) and its q by the held mode's maps, and the
