@@ -233,9 +233,9 @@ QBSIM_KERNEL int map_interval_n(qb_sim *s, int side, double *z, int sub, int *in
     memcpy(zs, z, sizeof(double) * (size_t)Z);
     for (o = 0; o < N; ++o)
         zs[o] -= md->xr[o];
-    /* X by the mode's map (its rows of X), the inputs by theirs (the side's, sparse) */
-    qbsim_gemv_x_rows(map, Z, zs, N, Z, z1);
-    qbsim_sparse_apply(&E->wmap, sub ? E->sws : E->sw, zs + N, Z - N, z1 + N);
+    /* z by the mode's map (its rows of w are e^{S h}: dense here, with the sizes constant,
+     * costs fewer instructions than the sparse product advance_inputs uses) */
+    qbsim_gemv_cols(map, zs, Z, Z, z1);
     for (k = 0; k < md->nev; ++k) { /* the slope rows are h g' of the check interval */
         const double *rg = md->gz + 2 * k * Z, *rd = rg + Z;
         if (!kept) {
