@@ -494,11 +494,13 @@ static int side_period(qb_sim *s, int side)
 static void mirror(qb_sim *s, int side)
 {
     const qb_plant *b = &s->plant[side];
-    s->th[side] = qb_plant_output(b, s->ode_x[side], QB_PLANT_OUT_TH_ENC, 0.0, 0.0);
-    s->om[side] = qb_plant_output(b, s->ode_x[side], QB_PLANT_OUT_OM_CONTACT, 0.0, 0.0);
-    s->thc[side] = s->thc_is_enc[side] ? s->th[side]
-                                       : qb_plant_output(b, s->ode_x[side], QB_PLANT_OUT_TH_CONTACT, 0.0, 0.0);
-    s->af[side] = s->ode_x[side][b->n];
+    const double *x = s->ode_x[side];
+    const int ie = b->out_state[QB_PLANT_OUT_TH_ENC], io = b->out_state[QB_PLANT_OUT_OM_CONTACT];
+    /* (a rigid rotor's outputs are its states: read here, without the block's call) */
+    s->th[side] = ie >= 0 ? x[ie] : qb_plant_output(b, x, QB_PLANT_OUT_TH_ENC, 0.0, 0.0);
+    s->om[side] = io >= 0 ? x[io] : qb_plant_output(b, x, QB_PLANT_OUT_OM_CONTACT, 0.0, 0.0);
+    s->thc[side] = s->thc_is_enc[side] ? s->th[side] : qb_plant_output(b, x, QB_PLANT_OUT_TH_CONTACT, 0.0, 0.0);
+    s->af[side] = x[b->n];
 }
 
 int qbsim_integrate_adaptive(qb_sim *s)
