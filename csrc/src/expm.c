@@ -15,6 +15,9 @@
  * the odd and even parts of the numerator; the system is solved by LU with partial
  * pivoting.  Tested against scipy.linalg.expm (tests/sim/test_sim_accel_expm.py).
  *
+ * Also here, for the same builder: the spectral bound, a transpose, and the inverse of the
+ * operator input's 6 x 6 Vandermonde matrix.
+ *
  * Nothing allocates: the work matrices live on the stack (n <= QBSIM_EXPM_MAX). */
 #include "sim_internal.h"
 
@@ -309,4 +312,41 @@ void qbsim_transpose(int n, double *A)
             A[i * n + j] = A[j * n + i];
             A[j * n + i] = t;
         }
+}
+
+/* Solve the 6 x 6 Vandermonde system of the nodes: Vinv[n][j], c_n = sum_j Vinv[n][j] e_j. */
+int qbsim_vandermonde_inverse(const double *v, double Vinv[QBSIM_EXPO_NODES][QBSIM_EXPO_NODES])
+{
+    enum { K = QBSIM_EXPO_NODES };
+    double A[K * K], I[K * K];
+    int i, j, n;
+    /* Gauss-Jordan with partial pivoting on [V | I], V[j][n] = v_j^n (6 x 6, at init) */
+    for (j = 0; j < K; ++j)
+        for (n = 0; n < K; ++n) {
+            A[j * K + n] = pow(v[j], n);
+            I[j * K + n] = j == n ? 1.0 : 0.0;
+        }
+    for (i = 0; i < K; ++i) {
+        int piv = i, c;
+        for (j = i + 1; j < K; ++j)
+            if (fabs(A[j * K + i]) > fabs(A[piv * K + i]))
+                piv = j;
+        if (!(fabs(A[piv * K + i]) > 0.0))
+            return -1;
+        qbsim_swap_rows(A, I, K, i, piv);
+        for (j = 0; j < K; ++j) {
+            const double l = A[j * K + i] / A[i * K + i];
+            if (j == i || l == 0.0)
+                continue;
+            for (c = 0; c < K; ++c) {
+                A[j * K + c] -= l * A[i * K + c];
+                I[j * K + c] -= l * I[i * K + c];
+            }
+        }
+    }
+    /* A is diagonal now: V^-1 = diag(A)^-1 I, whose row n holds c_n's weights */
+    for (n = 0; n < K; ++n)
+        for (j = 0; j < K; ++j)
+            Vinv[n][j] = I[n * K + j] / A[n * K + n];
+    return 0;
 }

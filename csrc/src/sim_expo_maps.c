@@ -285,41 +285,17 @@ static int event_rows(const qb_sim *s, int side, int c, int r, double a[QBSIM_EX
 
 /* ------------------------------------------------------------- init ---- */
 
-/* Solve the 6 x 6 Vandermonde system of the nodes: Vinv[n][j], c_n = sum_j Vinv[n][j] e_j. */
-static int vandermonde_inverse(const double *v, double Vinv[QBSIM_EXPO_NODES][QBSIM_EXPO_NODES])
+/* out = row Tq (P entries) for a row over z (Z): Tq is the identity on (X0, 1, u, lag - u)
+ * and maps the nodes to the chain alone, so its zero terms are left out (the same sums). */
+static void row_tq(const double *row, const double *Tq, int Z, int P, int ie, double *out)
 {
-    enum { K = QBSIM_EXPO_NODES };
-    double A[K * K], I[K * K];
-    int i, j, n;
-    /* Gauss-Jordan with partial pivoting on [V | I], V[j][n] = v_j^n (6 x 6, at init) */
-    for (j = 0; j < K; ++j)
-        for (n = 0; n < K; ++n) {
-            A[j * K + n] = pow(v[j], n);
-            I[j * K + n] = j == n ? 1.0 : 0.0;
-        }
-    for (i = 0; i < K; ++i) {
-        int piv = i, c;
-        for (j = i + 1; j < K; ++j)
-            if (fabs(A[j * K + i]) > fabs(A[piv * K + i]))
-                piv = j;
-        if (!(fabs(A[piv * K + i]) > 0.0))
-            return -1;
-        qbsim_swap_rows(A, I, K, i, piv);
-        for (j = 0; j < K; ++j) {
-            const double l = A[j * K + i] / A[i * K + i];
-            if (j == i || l == 0.0)
-                continue;
-            for (c = 0; c < K; ++c) {
-                A[j * K + c] -= l * A[i * K + c];
-                I[j * K + c] -= l * I[i * K + c];
-            }
-        }
+    int j, l;
+    for (j = 0; j < P; ++j) {
+        double a = j < ie ? row[j] : 0.0;
+        for (l = ie; j >= ie && l < Z; ++l)
+            a += row[l] * Tq[l * P + j];
+        out[j] = a;
     }
-    /* A is diagonal now: V^-1 = diag(A)^-1 I, whose row n holds c_n's weights */
-    for (n = 0; n < K; ++n)
-        for (j = 0; j < K; ++j)
-            Vinv[n][j] = I[n * K + j] / A[n * K + n];
-    return 0;
 }
 
 /* Build mode (c, r) of side `side` on the side's check grid of nc intervals (work: its
@@ -514,12 +490,7 @@ static int build_mode(qb_sim *s, int side, int c, int r, qbsim_expo_mode *md, do
                 qbsim_matmul(Z, MT, E1, Et);
             }
             for (k = 0; k < Z; ++k) /* e^{M t} Tq, each entry once (the rates reuse it) */
-                for (j = 0; j < P; ++j) {
-                    double a = 0.0;
-                    for (l = 0; l < Z; ++l)
-                        a += Et[k * Z + l] * Tq[l * P + j];
-                    EtTq[k * P + j] = a;
-                }
+                row_tq(Et + k * Z, Tq, Z, P, ie, EtTq + k * P);
             for (i = 0; i < N; ++i)
                 for (j = 0; j < P; ++j) {
                     double d = 0.0;
@@ -595,13 +566,12 @@ static int build_mode(qb_sim *s, int side, int c, int r, qbsim_expo_mode *md, do
                     }
                 memcpy(Ej, Ek, sizeof(double) * (size_t)(N * Z));
             }
-            for (i = 0; i < N; ++i)
-                for (j = 0; j < P; ++j) {
-                    double a = 0.0;
-                    for (l = 0; l < Z; ++l)
-                        a += Ej[i * Z + l] * Tq[l * P + j];
-                    blk[j * N + i] = a;
-                }
+            for (i = 0; i < N; ++i) {
+                double rq[ZMAX];
+                row_tq(Ej + i * Z, Tq, Z, P, ie, rq);
+                for (j = 0; j < P; ++j)
+                    blk[j * N + i] = rq[j];
+            }
         }
     }
     qbsim_transpose(Z, md->eh); /* by columns for the period (built by rows: the check points above) */
@@ -711,7 +681,7 @@ void qbsim_expo_init(qb_sim *s)
         if (side == M && (!signal_listed(p->op.motion.type) || !signal_listed(p->op.torque.type)))
             E->on = 0;
     }
-    if (vandermonde_inverse(vn, Vinv) != 0)
+    if (qbsim_vandermonde_inverse(vn, Vinv) != 0)
         s->expo[M].on = 0;
     {
         qbsim_expo_side *E = &s->expo[M];

@@ -662,6 +662,9 @@ QBSIM_INTERNAL int qbsim_solve(int n, double *P, double *Q);
  * QBSIM_EXPM_MAX), ||M^k||_1^(1/k) at k = 2^8; and A (n x n) by rows -> by columns in place. */
 QBSIM_INTERNAL double qbsim_spectral_bound(int Z, const double *M);
 QBSIM_INTERNAL void qbsim_transpose(int n, double *A);
+/* The inverse of the Vandermonde matrix V[j][n] = v_j^n of the operator input's nodes
+ * (expm.c): c_n = sum_j Vinv[n][j] e_j; 0, or -1 (singular). */
+QBSIM_INTERNAL int qbsim_vandermonde_inverse(const double *v, double Vinv[QBSIM_EXPO_NODES][QBSIM_EXPO_NODES]);
 /* sim_expo.c: the workspace doubles of the accelerator's maps (0 unless adaptive). */
 QBSIM_INTERNAL int64_t qbsim_expo_len(const qb_sim_params *p);
 /* sim_expo.c: build the accelerator's maps (after qbsim_adaptive_init). */
