@@ -227,15 +227,10 @@ def test_unstable_design_is_refused_unless_allowed(tmp_path, hw_lib, docs):
         check_sampled_stability(doc)
 
 
-def test_link_values_are_checked_too(tmp_path):
-    """The peer's position from the link passes the same checks: authenticated frames that
-    bring the slave to RUNNING (the first jump from "no value" to the peer's position, while
-    SAFE, is no step fault), then one whose position jumps by 5 rad: FAULT (where: link),
-    exit status 5, zero torque.  The frames come every 2 ms (10 periods), so the step limit
-    (0.05 rad per period of the peer's stream) allows about 0.5 rad between them.  The slave
-    resumes at least once (from SAFE on the first frames); a sender that stalls past the
-    watchdog (this test's Python loop on a loaded machine: CI saw 3) makes it go SAFE and
-    resume again, which is the watchdog doing its job, not a failure of the check."""
+def _slave_fed_by(tmp_path, send):
+    """A 5 s slave runner (2ch-miso, no environment) whose peer is this test: send(emit)
+    emits the frames, emit(seq, send_ns, th) one authenticated frame of the master's
+    position.  Returns (exit status, stderr, the stats JSON)."""
     key = make_key(tmp_path / "k.key")
     kb = key.read_bytes()
     ps, peer = free_port(), free_port()
@@ -248,20 +243,36 @@ def test_link_values_are_checked_too(tmp_path):
     try:
         sock.bind((LOOPBACK, peer))
         time.sleep(0.2)
-        seq = time.time_ns()
-        for i in range(100):
-            seq += 1
-            sock.sendto(frame(kb, 0, seq, time.time_ns(), [0.3]), (LOOPBACK, ps))
-            time.sleep(0.002)
-        sock.sendto(frame(kb, 0, seq + 1, time.time_ns(), [5.3]), (LOOPBACK, ps))
+        send(lambda seq, send_ns, th: sock.sendto(frame(kb, 0, seq, send_ns, [th]), (LOOPBACK, ps)))
         out, err = p.communicate(timeout=20)
     finally:
         sock.close()
         if p.poll() is None:
             p.kill()
             p.communicate()
-    assert p.returncode == 5, err
-    s = load_json(stats)
+    return p.returncode, err, load_json(stats)
+
+
+def test_link_values_are_checked_too(tmp_path):
+    """The peer's position from the link passes the same checks: authenticated frames that
+    bring the slave to RUNNING (the first jump from "no value" to the peer's position, while
+    SAFE, is no step fault), then one whose position jumps by 5 rad: FAULT (where: link),
+    exit status 5, zero torque.  The frames come every 2 ms (10 periods), so the step limit
+    (0.05 rad per period of the peer's stream) allows about 0.5 rad between them.  The slave
+    resumes at least once (from SAFE on the first frames); a sender that stalls past the
+    watchdog (this test's Python loop on a loaded machine: CI saw 3) makes it go SAFE and
+    resume again, which is the watchdog doing its job, not a failure of the check."""
+
+    def send(emit):
+        seq = time.time_ns()
+        for _ in range(100):
+            seq += 1
+            emit(seq, time.time_ns(), 0.3)
+            time.sleep(0.002)
+        emit(seq + 1, time.time_ns(), 5.3)
+
+    rc, err, s = _slave_fed_by(tmp_path, send)
+    assert rc == 5, err
     f = s["fault"]
     assert f["reason"] == "sensor_step" and f["where"] == "link" and f["signal"] == "th_m"
     assert abs(f["value"] - 5.0) < 1e-12 and f["sensors"]["th_m"] == 5.3
@@ -279,41 +290,25 @@ def test_link_step_limit_counts_the_peer_periods(tmp_path):
     0.05 rad per period, under 8): no fault, every frame accepted.  Then one frame 8 on
     that moves 1.0 rad (20 limits): FAULT sensor_step (link) with that value, exit status 5
     -- the periods' count loosens the limit only as far as the periods go."""
-    key = make_key(tmp_path / "k.key")
-    kb = key.read_bytes()
-    ps, peer = free_port(), free_port()
-    stats = tmp_path / "s.json"
-    p = subprocess.Popen([str(rt_binary()), "--coef", str(_coef(tmp_path)), "--role", "slave", "--bind",
-                          f"{LOOPBACK}:{ps}", "--peer", f"{LOOPBACK}:{peer}", "--key-file", str(key), "--duration", "5",
-                          "--quiet", "--stats-json", str(stats), "--sim", "environment.type=none"],
-                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    pos, pairs = 0.3, 40
-    try:
-        sock.bind((LOOPBACK, peer))
-        time.sleep(0.2)
-        seq = time.time_ns()
+    pairs = 40
+
+    def send(emit):
+        seq, pos = time.time_ns(), 0.3
         for _ in range(pairs):
             t_a = time.time_ns()
-            seq += 1
-            sock.sendto(frame(kb, 0, seq, t_a, [pos]), (LOOPBACK, ps))
+            emit(seq + 1, t_a, pos)
             time.sleep(0.001)
-            seq += 8
+            seq += 9
             pos = 0.6 if pos == 0.3 else 0.3
-            sock.sendto(frame(kb, 0, seq, t_a + 100_000, [pos]), (LOOPBACK, ps))
+            emit(seq, t_a + 100_000, pos)
             time.sleep(0.002)
         t_a = time.time_ns()
-        sock.sendto(frame(kb, 0, seq + 1, t_a, [pos]), (LOOPBACK, ps))
+        emit(seq + 1, t_a, pos)
         time.sleep(0.001)
-        sock.sendto(frame(kb, 0, seq + 9, t_a + 100_000, [pos + 1.0]), (LOOPBACK, ps))
-        out, err = p.communicate(timeout=20)
-    finally:
-        sock.close()
-        if p.poll() is None:
-            p.kill()
-            p.communicate()
-    assert p.returncode == 5, err
-    s = load_json(stats)
+        emit(seq + 9, t_a + 100_000, pos + 1.0)
+
+    rc, err, s = _slave_fed_by(tmp_path, send)
+    assert rc == 5, err
     f = s["fault"]
     assert f["reason"] == "sensor_step" and f["where"] == "link" and f["signal"] == "th_m", f
     assert abs(f["value"] - 1.0) < 1e-12, f
