@@ -386,13 +386,6 @@ static inline int hermite_clear(double g0, double m0, double g1, double m1, doub
     return hermite_min_clear(g0, m0, g1, m1, margin);
 }
 
-/* The events (bit k: event k) that the excursion bound leaves open: those without
- * g_k(0) > W_k . |qt| (sim_expo_bound.c qbsim_expo_bound_rows, with qt, q about the
- * equilibrium of the period's constant inputs, beyond the rounding of g_k(0) and of qt).
- * An event it clears cannot reach zero in the period.  The usual period, away from the wall
- * and from the friction's bounds, is certified by this alone: about nev (N + P) products
- * instead of the check points' (nc + 1) 2 nf (P - 1) and their Hermite tests; else only
- * the open events go to the check points. */
 /* excursion_open's test of the mode's nev events, from |xi| (aq, P) and the rounding scale
  * of xi's terms (xs, N); nev a constant for the usual counts (excursion_open). */
 QBSIM_KERNEL unsigned events_open(const qbsim_expo_mode *md, int N, int P, int nev, const double *X, const double *aq,
@@ -422,6 +415,13 @@ QBSIM_KERNEL unsigned events_open(const qbsim_expo_mode *md, int N, int P, int n
     return open;
 }
 
+/* The events (bit k: event k) that the excursion bound leaves open: those without
+ * g_k(0) > W_k . |qt| (sim_expo_bound.c qbsim_expo_bound_rows, with qt, q about the
+ * equilibrium of the period's constant inputs, beyond the rounding of g_k(0) and of qt).
+ * An event it clears cannot reach zero in the period.  The usual period, away from the wall
+ * and from the friction's bounds, is certified by this alone: about nev (N + P) products
+ * instead of the check points' (nc + 1) 2 nf (P - 1) and their Hermite tests; else only
+ * the open events go to the check points. */
 QBSIM_KERNEL unsigned excursion_open(const qbsim_expo_mode *md, int N, int P, int ne, const double *X, const double *q)
 {
     const double *K = md->bw + (size_t)(QBSIM_EXPO_NEV * (N + P));
