@@ -691,7 +691,7 @@ void qbsim_expo_init(qb_sim *s)
             E->node_j[j] = fabs(x - floor(x + 0.5)) < 1e-9 ? (int)floor(x + 0.5) : -1;
             E->node_v[j] = vn[j];
             for (n = 0; n < QB_SIM_POLY_LEN; ++n)
-                E->vpow[j][n] = pow(vn[j], n);
+                E->vpow[n][j] = pow(vn[j], n);
         }
         E->on_grid = 1;
         for (j = 0; j < QBSIM_EXPO_NODES; ++j)

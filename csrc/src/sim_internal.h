@@ -143,7 +143,8 @@ typedef struct {
     int node_j[QBSIM_EXPO_NODES], chk_j[QBSIM_EXPO_RCHK]; /* grid index, or -1: evaluate */
     double node_v[QBSIM_EXPO_NODES], chk_v[QBSIM_EXPO_RCHK];
     double lw[QBSIM_EXPO_RCHK][QBSIM_EXPO_NODES]; /* the interpolant at the check points */
-    double vpow[QBSIM_EXPO_NODES][QB_SIM_POLY_LEN]; /* node_v[k]^n: a node from e(v)'s coefficients */
+    double vpow[QB_SIM_POLY_LEN][QBSIM_EXPO_NODES]; /* [n][k] = node_v[k]^n: the nodes from e(v)'s
+                                                     * coefficients, by columns */
     double lsum; /* 1 + max_k sum_j |lw[k][j]|: the residual's rounding scale */
     double fric_thr; /* |v| / v_c from which tanh is +-1 exactly (checked at init) */
     int nf, fidx[3]; /* the functionals the events read: th_contact, om_contact, v (-1: none) */
