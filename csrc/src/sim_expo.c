@@ -395,20 +395,12 @@ QBSIM_KERNEL unsigned events_open(const qbsim_expo_mode *md, int N, int P, int n
     int k, j;
     for (k = 0; k < nev; ++k) {
         const double *row = md->bw + (size_t)(k * (N + P)), *W = row + N;
-        double g0 = md->d[k], scale = fabs(md->d[k]), b = 0.0, b1 = 0.0, b2 = 0.0, b3 = 0.0;
+        const double b = qbsim_dot(W, aq, P); /* the bound W . |xi| */
+        double g0 = md->d[k], scale = fabs(md->d[k]);
         for (j = 0; j < N; ++j) {
             g0 += row[j] * X[j];
             scale += fabs(row[j] * X[j]) + W[j] * xs[j];
         }
-        for (j = 0; j + 4 <= P; j += 4) { /* in four quarters (four dependency chains) */
-            b += W[j] * aq[j];
-            b1 += W[j + 1] * aq[j + 1];
-            b2 += W[j + 2] * aq[j + 2];
-            b3 += W[j + 3] * aq[j + 3];
-        }
-        for (; j < P; ++j)
-            b += W[j] * aq[j];
-        b = (b + b1) + (b2 + b3);
         if (!(g0 > b + 16.0 * DBL_EPSILON * scale))
             open |= 1u << k;
     }
