@@ -222,11 +222,9 @@ struct qb_sim {
      * modes (contact, no-pull clamp, friction region), the step-size proposal, and the
      * counters n_ode[side] = {steps tried, steps rejected, events located}.  On this path
      * th[i] = th_enc, om[i] = om_contact, thc[i] = th_contact and af[i] mirror the block
-     * after each period (the log and the reaction read them: a rigid rotor's th_contact is
-     * its th_enc, thc_is_enc[i], and is not formed twice). */
+     * after each period (the log and the reaction read them, not the block again). */
     int adaptive;
     double thc[2];
-    int thc_is_enc[2];
     qb_plant_params plant_par[2];
     qb_plant plant[2];
     double ode_x[2][QB_PLANT_MAX_STATES + 1];

@@ -495,11 +495,9 @@ static void mirror(qb_sim *s, int side)
 {
     const qb_plant *b = &s->plant[side];
     const double *x = s->ode_x[side];
-    const int ie = b->out_state[QB_PLANT_OUT_TH_ENC], io = b->out_state[QB_PLANT_OUT_OM_CONTACT];
-    /* (a rigid rotor's outputs are its states: read here, without the block's call) */
-    s->th[side] = ie >= 0 ? x[ie] : qb_plant_output(b, x, QB_PLANT_OUT_TH_ENC, 0.0, 0.0);
-    s->om[side] = io >= 0 ? x[io] : qb_plant_output(b, x, QB_PLANT_OUT_OM_CONTACT, 0.0, 0.0);
-    s->thc[side] = s->thc_is_enc[side] ? s->th[side] : qb_plant_output(b, x, QB_PLANT_OUT_TH_CONTACT, 0.0, 0.0);
+    s->th[side] = qb_plant_output(b, x, QB_PLANT_OUT_TH_ENC, 0.0, 0.0);
+    s->om[side] = qb_plant_output(b, x, QB_PLANT_OUT_OM_CONTACT, 0.0, 0.0);
+    s->thc[side] = qb_plant_output(b, x, QB_PLANT_OUT_TH_CONTACT, 0.0, 0.0);
     s->af[side] = x[b->n];
 }
 
@@ -523,15 +521,6 @@ void qbsim_adaptive_init(qb_sim *s)
         const int held[N_MODES] = {0, 0, 0};
         memset(s->ode_x[side], 0, sizeof s->ode_x[side]);
         memcpy(s->ode_x[side], s->plant_par[side].x0, sizeof(double) * (size_t)b->n);
-        { /* th_contact is th_enc where their rows are the same (a rigid rotor) */
-            const qb_plant_params *pp = b->p;
-            const double *ce = pp->C + QB_PLANT_OUT_TH_ENC * b->n, *cc = pp->C + QB_PLANT_OUT_TH_CONTACT * b->n;
-            int i, same = pp->D[2 * QB_PLANT_OUT_TH_ENC] == pp->D[2 * QB_PLANT_OUT_TH_CONTACT] &&
-                          pp->D[2 * QB_PLANT_OUT_TH_ENC + 1] == pp->D[2 * QB_PLANT_OUT_TH_CONTACT + 1];
-            for (i = 0; i < b->n; ++i)
-                same &= ce[i] == cc[i];
-            s->thc_is_enc[side] = same;
-        }
         /* the filter starts settled on gravity (at rest), as on the fixed-step paths */
         mirror(s, side);
         s->af[side] = qb_accel_true_g(s->acc_k, s->grav, s->phi0, 0.0, s->th[side]);
