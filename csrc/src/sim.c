@@ -232,6 +232,12 @@ static void controller_output(qb_sim *s, const double *z, int inst, double *v)
     const qb_controller_params *c = &s->p->ctrl;
     double *y = s->y + inst * c->n_in;
     int i, j;
+    if (s->y_picks) { /* the presets' L: each input one sensor */
+        for (i = 0; i < c->n_in; ++i)
+            y[i] = z[s->y_pick[i]];
+        qb_ss_step(&s->ctrl[inst], y, v);
+        return;
+    }
     for (i = 0; i < c->n_in; ++i) {
         double acc = 0.0;
         for (j = 0; j < 4; ++j)
@@ -329,6 +335,16 @@ int qbsim_init_opts(qb_sim *s, const qb_sim_params *p, double *work, int64_t wor
     s->n_grid = 2 * p->substeps + 1;
     s->h = p->ts / p->substeps;
     s->n_ctrl = (p->link.delay_samples == 0 && p->link.loss_probability == 0.0) ? 1 : 2;
+    s->y_picks = p->ctrl.n_in <= 4;
+    for (i = 0; i < p->ctrl.n_in && s->y_picks; ++i) {
+        int nz = 0;
+        for (j = 0; j < 4; ++j)
+            if (p->ctrl.L[i * 4 + j] != 0.0) {
+                nz += p->ctrl.L[i * 4 + j] == 1.0 ? 1 : 2;
+                s->y_pick[i] = (signed char)j;
+            }
+        s->y_picks = nz == 1;
+    }
     s->k = 0;
     s->acc_on = accel_read(p, flags);
     {

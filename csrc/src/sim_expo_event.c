@@ -192,6 +192,12 @@ QBSIM_KERNEL int exact_n(qb_sim *s, int side, double *z, double *t, double tb, i
              * the root evaluate it often, and its terms fall as (rho H)^j / j! */
             for (nk = n; nk > 2 && fabs(c[nk - 1]) <= 0x1p-60 * csum; --nk)
                 ;
+            if (c[0] > (1.0 + 1e-9) * (csum - c[0])) {
+                /* p(s) >= c_0 - sum_{j >= 1} |c_j| > 0 on [0, 1], with room for Horner's
+                 * rounding (~2 nk ulps of csum): the scan would find no root (its every
+                 * value, and a graze's minimum, > 0), so it is not run */
+                continue;
+            }
             for (o = 0; o < zg; ++o) /* g(0)'s rounding scale */
                 scale += fabs(rg[o] * v[0][o]);
             /* after an event, the boundary just crossed starts the new mode at zero (to the

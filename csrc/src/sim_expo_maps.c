@@ -478,7 +478,11 @@ static int build_mode(qb_sim *s, int side, int c, int r, qbsim_expo_mode *md, do
             if (ip == 1 && npts == nc) { /* e^{M Ts / nc}: the interval map, just made */
                 memcpy(Et, md->eh, sizeof(double) * (size_t)(Z * Z));
                 memcpy(E1, Et, sizeof(double) * (size_t)(Z * Z));
-            } else if (ip == 0 || ip == 1 || ip == npts) { /* the end map directly (its accuracy) */
+            } else if (ip == 0) { /* e^0 = I (what the exponential returns for a zero matrix) */
+                memset(Et, 0, sizeof(double) * (size_t)(Z * Z));
+                for (i = 0; i < Z; ++i)
+                    Et[i * Z + i] = 1.0;
+            } else if (ip == 1 || ip == npts) { /* the end map directly (its accuracy) */
                 for (i = 0; i < Z * Z; ++i)
                     MT[i] = M[i] * t;
                 if (qbsim_expm(Z, MT, Et) != 0)

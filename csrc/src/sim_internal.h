@@ -180,6 +180,10 @@ struct qb_sim {
     qb_rng rng[QB_RNG_N_STREAMS];
     double *decay, *thi, *thid, *tauh, *tauh_d; /* per-grid-point tables (n_grid each) */
     double *y, *v;                      /* controller input/output scratch */
+    /* y = L z when every row of L picks one sensor (a single entry 1.0): y_i = z[y_pick[i]]
+     * (the same value as the row's dot product, up to the sign of a zero); else 0 */
+    int y_picks;
+    signed char y_pick[4];
     /* the signals of the current sample */
     double enc[2], acc_meas[2], v_est[2], tau_fb[2], tau_ff[2], tau_cmd[2], rfob_est[2];
     /* internal to sim_linear.c: the RK4 fast path chosen at init (qbsim_fast_init), and the
