@@ -13,8 +13,9 @@
  * Terms.  The sub-interval has rho H <= QBSIM_EXPO_THETA / QBSIM_EXPO_NSUB = 1/8 (rho: the
  * mode's spectral bound, with its filter and the drive lag); the series is cut at the mode's
  * kt terms, the last of them (rho H)^(kt-1) / (kt-1)! <= 1e-17 (md->kt, at most
- * QBSIM_EVENT_KMAX), and refused at run time when its last term is not below 2^-52 of the
- * largest term of its component.
+ * QBSIM_EVENT_KMAX, and at least the operator chain's length + 1: that nilpotent series is
+ * then whole), and refused at run time when a state's last term is not below 2^-52 of the
+ * largest term of that state.
  *
  * The first event.  Each p_k (> 0 keeps the mode) is scanned on 8 pieces of [0, 1]: a piece
  * whose end value is <= 0 brackets a root; a piece whose Hermite cubic (values and slopes
@@ -165,18 +166,23 @@ QBSIM_KERNEL int exact_n(qb_sim *s, int side, double *z, double *t, double tb, i
         memcpy(v[0], z, sizeof(double) * (size_t)Z);
         for (o = 0; o < N; ++o)
             v[0][o] -= md->xr[o];
-        for (o = 0; o < Z; ++o)
+        for (o = 0; o < N; ++o)
             big[o] = fabs(v[0][o]);
         for (j = 0; j + 1 < n; ++j) { /* v_{j+1} = H M v_j / (j + 1) */
             const double f = H / (double)(j + 1);
             qbsim_gemv_x_rows(md->mz, Z, v[j], N, md->mx, v[j + 1]); /* X: M's rows of X */
             qbsim_sparse_apply(&E->wgen, md->mz, v[j] + N, Z - N, v[j + 1] + N); /* w: S w */
-            for (o = 0; o < Z; ++o) {
+            for (o = 0; o < N; ++o) {
                 const double a = fabs(v[j + 1][o] *= f);
                 big[o] = a > big[o] ? a : big[o];
             }
+            for (; o < Z; ++o)
+                v[j + 1][o] *= f;
         }
-        for (o = 0; o < Z; ++o) /* the series' last term against its largest */
+        /* the series' last term against its largest, for X (the inputs' own series is
+         * complete within kt terms by construction, build_mode: the chain is nilpotent and
+         * kt covers it, the lag's rate is in kt's bound) */
+        for (o = 0; o < N; ++o)
             if (!(fabs(v[n - 1][o]) <= 0x1p-52 * big[o]))
                 return 0;
         for (k = 0; k < md->nev; ++k) { /* the earliest root of the mode's events */

@@ -426,6 +426,10 @@ static int build_mode(qb_sim *s, int side, int c, int r, qbsim_expo_mode *md, do
                 break;
             }
         }
+        /* and the operator's chain whole (nilpotent: its series ends after nch terms; the
+         * spectral bound does not see it), so that only X's terms need the run-time check */
+        if (md->kt > 0 && md->kt < nch + 1)
+            md->kt = nch + 1;
     }
     for (k = 0; k < nev; ++k) {
         int used = 0;

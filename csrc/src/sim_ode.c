@@ -546,7 +546,11 @@ double qbsim_adaptive_reaction(qb_sim *s, int side)
         return s->thc[S] > s->wall ? qb_env_torque(&s->p->env, s->thc[S], s->om[S]) : 0.0;
     /* tau_reac_m = -F + Jh th'' = -tau_ext: ext_torque's at t_k, with the operator's signals
      * of grid point 0 (sample() evaluated them at t_k = k Ts, as ext_torque would) */
-    tau_net = qb_actuator_output(&s->act[side], s->decay[0]) - qb_plant_friction(b, x, QB_PLANT_REGION_FREE);
+    /* (the net torque acts on the contact point only through a contact inertia:
+     * qb_plant_contact_torque does not read it without one) */
+    tau_net = b->p->contact_inertia != 0.0
+                  ? qb_actuator_output(&s->act[side], s->decay[0]) - qb_plant_friction(b, x, QB_PLANT_REGION_FREE)
+                  : 0.0;
     {
         const int mo = s->p->op.motion.type != QB_SIGNAL_ZERO, to = s->p->op.torque.type != QB_SIGNAL_ZERO;
         return -operator_ext(s, x, tau_net, mo ? s->thi[0] : 0.0, mo ? s->thid[0] : 0.0, to ? s->tauh[0] : 0.0);
