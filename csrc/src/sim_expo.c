@@ -170,10 +170,23 @@ static void pattern_add(qbsim_sparse_rows *sp, int o, int off, int j)
     sp->idx[sp->nnz++] = (signed char)j;
 }
 
+static int period_306(qb_sim *s, int side, const qbsim_expo_mode *md);
+static int period_312(qb_sim *s, int side, const qbsim_expo_mode *md);
+static int period_508(qb_sim *s, int side, const qbsim_expo_mode *md);
+static int period_514(qb_sim *s, int side, const qbsim_expo_mode *md);
+static int period_any(qb_sim *s, int side, const qbsim_expo_mode *md);
+
 void qbsim_expo_patterns(qbsim_expo_side *E)
 {
     const int N = E->N, Z = E->P, nw = Z - N;
     int o, j, m, k;
+    switch (N * 100 + Z) { /* the period's kernel (qbsim_expo_period) */
+    case 306: E->period = period_306; break;
+    case 312: E->period = period_312; break;
+    case 508: E->period = period_508; break;
+    case 514: E->period = period_514; break;
+    default: E->period = period_any; break;
+    }
     memset(&E->wmap, 0, sizeof E->wmap);
     memset(&E->wgen, 0, sizeof E->wgen);
     E->zg = 0;
@@ -199,6 +212,13 @@ void qbsim_expo_patterns(qbsim_expo_side *E)
             for (j = 0; j < Z; ++j)
                 if (md->gz[k * Z + j] != 0.0 && j + 1 > E->zg)
                     E->zg = j + 1;
+    }
+    switch (N * 10000 + Z * 100 + E->zg) { /* the interval and event kernels' (map_interval) */
+    case 30606: E->sizes = 1; break;
+    case 31207: E->sizes = 2; break;
+    case 50808: E->sizes = 3; break;
+    case 51408: E->sizes = 4; break;
+    default: E->sizes = 0; break;
     }
 }
 
@@ -231,7 +251,7 @@ QBSIM_KERNEL int map_interval_n(qb_sim *s, int side, double *z, int sub, int *in
     if (!ok)
         return 0;
     memcpy(zs, z, sizeof(double) * (size_t)Z);
-    for (o = 0; o < N; ++o)
+    for (o = 0; o < N && md->xr != E->zero; ++o) /* (about zero: nothing to shift) */
         zs[o] -= md->xr[o];
     /* z by the mode's map (its rows of w are e^{S h}: dense here, with the sizes constant,
      * costs fewer instructions than the sparse product advance_inputs uses) */
@@ -255,7 +275,7 @@ QBSIM_KERNEL int map_interval_n(qb_sim *s, int side, double *z, int sub, int *in
         ok = fabs(z1[o]) < HUGE_VAL;
     if (!ok)
         return 0;
-    for (o = 0; o < N; ++o)
+    for (o = 0; o < N && md->xr != E->zero; ++o)
         z1[o] += md->xr[o];
     memcpy(z, z1, sizeof(double) * (size_t)Z);
     memcpy(ev->g, g1s, sizeof g1s); /* ... and the end's for the next interval */
@@ -268,16 +288,33 @@ QBSIM_KERNEL int map_interval_n(qb_sim *s, int side, double *z, int sub, int *in
  * rotor with its filter (N = 3) or a two-inertia joint (N = 5), with the operator's six
  * nodes or without, and the event rows' usual length (the states, 1, u, the lag, and the
  * operator input's first node where it reaches the event's functional: qbsim_expo_patterns). */
-static int map_interval(qb_sim *s, int side, double *z, int sub, int *inside, event_values *ev)
+static int map_306(qb_sim *s, int side, double *z, int sub, int *inside, event_values *ev)
+{
+    return map_interval_n(s, side, z, sub, inside, ev, 3, 6, 6);
+}
+static int map_312(qb_sim *s, int side, double *z, int sub, int *inside, event_values *ev)
+{
+    return map_interval_n(s, side, z, sub, inside, ev, 3, 12, 7);
+}
+static int map_508(qb_sim *s, int side, double *z, int sub, int *inside, event_values *ev)
+{
+    return map_interval_n(s, side, z, sub, inside, ev, 5, 8, 8);
+}
+static int map_514(qb_sim *s, int side, double *z, int sub, int *inside, event_values *ev)
+{
+    return map_interval_n(s, side, z, sub, inside, ev, 5, 14, 8);
+}
+static int map_any(qb_sim *s, int side, double *z, int sub, int *inside, event_values *ev)
 {
     const qbsim_expo_side *E = &s->expo[side];
-    switch (E->N * 10000 + E->P * 100 + E->zg) {
-    case 30606: return map_interval_n(s, side, z, sub, inside, ev, 3, 6, 6);
-    case 31207: return map_interval_n(s, side, z, sub, inside, ev, 3, 12, 7);
-    case 50808: return map_interval_n(s, side, z, sub, inside, ev, 5, 8, 8);
-    case 51408: return map_interval_n(s, side, z, sub, inside, ev, 5, 14, 8);
-    default: return map_interval_n(s, side, z, sub, inside, ev, E->N, E->P, E->zg);
-    }
+    return map_interval_n(s, side, z, sub, inside, ev, E->N, E->P, E->zg);
+}
+
+static int map_interval(qb_sim *s, int side, double *z, int sub, int *inside, event_values *ev)
+{
+    static int (*const by_sizes[5])(qb_sim *, int, double *, int, int *, event_values *) = {
+        map_any, map_306, map_312, map_508, map_514};
+    return by_sizes[s->expo[side].sizes](s, side, z, sub, inside, ev);
 }
 
 /* The inputs w of z = [X, w] over reps spans of sw (e^{S h}: the interval's or the
@@ -443,8 +480,11 @@ QBSIM_KERNEL int period_core(qb_sim *s, int side, const qbsim_expo_mode *md, int
 {
     qbsim_expo_side *E = &s->expo[side];
     int k, o;
-    for (o = 0; o < N; ++o)
-        q[o] = s->ode_x[side][o] - md->xr[o];
+    if (md->xr == E->zero) /* about zero (every mode off the wall): nothing to shift */
+        memcpy(q, s->ode_x[side], sizeof(double) * (size_t)N);
+    else
+        for (o = 0; o < N; ++o)
+            q[o] = s->ode_x[side][o] - md->xr[o];
     q[N] = 1.0;
     q[N + 1] = s->act[side].u;
     q[N + 2] = s->act[side].lag - s->act[side].u;
@@ -463,7 +503,7 @@ QBSIM_KERNEL int period_core(qb_sim *s, int side, const qbsim_expo_mode *md, int
         }
     }
     qbsim_gemv_cols(md->end, q, N, P, X1);
-    for (o = 0; o < N; ++o)
+    for (o = 0; o < N && md->xr != E->zero; ++o)
         X1[o] += md->xr[o];
     if (E->n_e > 0 && !E->exact_poly) { /* the interpolation residual against the stated tolerance */
         double res = 0.0, emax = 0.0;
@@ -565,6 +605,18 @@ QBSIM_KERNEL int period_n(qb_sim *s, int side, const qbsim_expo_mode *md, int N,
     return 1;
 }
 
+/* period_n with the usual sides' sizes as constants (a rigid rotor with its filter, N = 3;
+ * a two-inertia joint, N = 5; with the operator's six nodes or without), one chosen per
+ * side at init (qbsim_expo_patterns) rather than per period */
+static int period_306(qb_sim *s, int side, const qbsim_expo_mode *md) { return period_n(s, side, md, 3, 6); }
+static int period_312(qb_sim *s, int side, const qbsim_expo_mode *md) { return period_n(s, side, md, 3, 12); }
+static int period_508(qb_sim *s, int side, const qbsim_expo_mode *md) { return period_n(s, side, md, 5, 8); }
+static int period_514(qb_sim *s, int side, const qbsim_expo_mode *md) { return period_n(s, side, md, 5, 14); }
+static int period_any(qb_sim *s, int side, const qbsim_expo_mode *md)
+{
+    return period_n(s, side, md, s->expo[side].N, s->expo[side].P);
+}
+
 int qbsim_expo_period(qb_sim *s, int side)
 {
     const qbsim_expo_side *E = &s->expo[side];
@@ -572,15 +624,5 @@ int qbsim_expo_period(qb_sim *s, int side)
     if (!E->on)
         return 0;
     md = &E->mode[mode_slot(s, side, s->ode_x[side])];
-    if (!md->ok)
-        return 0;
-    /* the usual sides' sizes as constants (a rigid rotor with its filter, N = 3; a
-     * two-inertia joint, N = 5; with the operator's six nodes or without) */
-    switch (E->N * 100 + E->P) {
-    case 306: return period_n(s, side, md, 3, 6);
-    case 312: return period_n(s, side, md, 3, 12);
-    case 508: return period_n(s, side, md, 5, 8);
-    case 514: return period_n(s, side, md, 5, 14);
-    default: return period_n(s, side, md, E->N, E->P);
-    }
+    return md->ok ? E->period(s, side, md) : 0;
 }

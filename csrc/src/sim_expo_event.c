@@ -246,15 +246,32 @@ QBSIM_KERNEL int exact_n(qb_sim *s, int side, double *z, double *t, double tb, i
     return 0;
 }
 
-/* exact_n with the usual sides' sizes as constants (as sim_expo.c's map_interval). */
-int qbsim_expo_exact(qb_sim *s, int side, double *z, double *t, double tb)
+/* exact_n with the usual sides' sizes as constants (E->sizes, as sim_expo.c's map_interval). */
+static int exact_306(qb_sim *s, int side, double *z, double *t, double tb)
+{
+    return exact_n(s, side, z, t, tb, 3, 6, 6);
+}
+static int exact_312(qb_sim *s, int side, double *z, double *t, double tb)
+{
+    return exact_n(s, side, z, t, tb, 3, 12, 7);
+}
+static int exact_508(qb_sim *s, int side, double *z, double *t, double tb)
+{
+    return exact_n(s, side, z, t, tb, 5, 8, 8);
+}
+static int exact_514(qb_sim *s, int side, double *z, double *t, double tb)
+{
+    return exact_n(s, side, z, t, tb, 5, 14, 8);
+}
+static int exact_any(qb_sim *s, int side, double *z, double *t, double tb)
 {
     const qbsim_expo_side *E = &s->expo[side];
-    switch (E->N * 10000 + E->P * 100 + E->zg) {
-    case 30606: return exact_n(s, side, z, t, tb, 3, 6, 6);
-    case 31207: return exact_n(s, side, z, t, tb, 3, 12, 7);
-    case 50808: return exact_n(s, side, z, t, tb, 5, 8, 8);
-    case 51408: return exact_n(s, side, z, t, tb, 5, 14, 8);
-    default: return exact_n(s, side, z, t, tb, E->N, E->P, E->zg);
-    }
+    return exact_n(s, side, z, t, tb, E->N, E->P, E->zg);
+}
+
+int qbsim_expo_exact(qb_sim *s, int side, double *z, double *t, double tb)
+{
+    static int (*const by_sizes[5])(qb_sim *, int, double *, double *, double) = {exact_any, exact_306, exact_312,
+                                                                                 exact_508, exact_514};
+    return by_sizes[s->expo[side].sizes](s, side, z, t, tb);
 }

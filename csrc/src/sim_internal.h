@@ -106,7 +106,7 @@ typedef struct {
     short off[QBSIM_EXPO_MAXW * QBSIM_EXPO_MAXW];
     signed char row[QBSIM_EXPO_MAXW * QBSIM_EXPO_MAXW], idx[QBSIM_EXPO_MAXW * QBSIM_EXPO_MAXW];
 } qbsim_sparse_rows;
-typedef struct {
+typedef struct qbsim_expo_mode_s {
     int ok;      /* the mode is linear and its maps are built */
     int nc, nev; /* check intervals (0: no event functions), event functions */
     double *end; /* workspace, N x P by columns: X(Ts) = end . q */
@@ -156,6 +156,11 @@ typedef struct {
     int64_t n_split; /* periods taken interval by interval (maps and Dormand-Prince) */
     int64_t n_bound; /* periods of n_acc certified by the excursion bound alone (counter) */
     int64_t n_exact; /* events located on the exact solution (sim_expo_event.c; counter) */
+    /* sim_expo.c: the period's kernel for this side's sizes (chosen once, at init), and the
+     * usual sizes (N, P, zg) the interval and event kernels are inlined for: 1 .. 4 (3, 6, 6;
+     * 3, 12, 7; 5, 8, 8; 5, 14, 8), 0 none of them (qbsim_expo_patterns) */
+    int (*period)(qb_sim *s, int side, const struct qbsim_expo_mode_s *md);
+    int sizes;
 } qbsim_expo_side;
 
 /** The whole simulation state, struct qb_sim of sim.h (opaque there; caller-owned, large
@@ -692,7 +697,7 @@ QBSIM_INTERNAL int qbsim_ode_span(qb_sim *s, int side, double *X, double t0, dou
  * its event handling does (sim_ode.c). */
 QBSIM_INTERNAL void qbsim_flip_mode(const qb_sim *s, int side, int *mode, int m, int nv, const double *X);
 /* sim_expo.c: the side's sparsity patterns (wmap, wgen, zg, each mode's mx), from its
- * built modes and input maps. */
+ * built modes and input maps, and its period kernel for its sizes (E->period). */
 QBSIM_INTERNAL void qbsim_expo_patterns(qbsim_expo_side *E);
 /* The accelerator's mode slot of the side's held modes at z (sim_expo.c). */
 QBSIM_INTERNAL int qbsim_expo_slot(const qb_sim *s, int side, const double *z);
