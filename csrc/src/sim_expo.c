@@ -146,19 +146,14 @@ static int mode_slot(const qb_sim *s, int side, const double *X);
 
 int qbsim_expo_slot(const qb_sim *s, int side, const double *z) { return mode_slot(s, side, z); }
 
-/* The mode slot of the held modes and the state X (tanh: the sign of its velocity). */
+/* The mode slot of the held modes and the state X (tanh: the sign of its velocity; the
+ * side's friction kind cached at init, qbsim_expo_patterns: this runs at every map). */
 static int mode_slot(const qb_sim *s, int side, const double *X)
 {
-    const qb_plant *b = &s->plant[side];
+    const qbsim_expo_side *E = &s->expo[side];
     const int *mode = s->ode_mode[side];
     const int c = mode[MODE_CONTACT] ? (mode[MODE_CLAMP] ? 2 : 1) : 0;
-    int r;
-    if (!b->has_fric)
-        r = 1;
-    else if (b->p->friction_model == QB_FRICTION_TANH)
-        r = X[b->p->friction_row] > 0.0 ? 2 : 0;
-    else
-        r = mode[MODE_REGION] + 1;
+    const int r = E->fric_kind == 2 ? mode[MODE_REGION] + 1 : (E->fric_kind == 1 ? (X[E->fric_row] > 0.0 ? 2 : 0) : 1);
     return 3 * c + r;
 }
 

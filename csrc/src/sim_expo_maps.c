@@ -683,6 +683,8 @@ void qbsim_expo_init(qb_sim *s)
         E->P = side_params(p, side);
         E->n_e = side == M && has_op_input(p) ? QBSIM_EXPO_NODES : 0;
         E->fric_thr = thr;
+        E->fric_kind = !s->plant[side].has_fric ? 0 : (s->plant[side].p->friction_model == QB_FRICTION_TANH ? 1 : 2);
+        E->fric_row = s->plant[side].p->friction_row;
         E->nf = fun_list(p, &s->plant_par[side], side, E->fun, E->fidx);
         xref_init(s, side);
         E->on = !(s->run_flags & QBSIM_RUN_NO_ACCEL) && E->N <= NX && work != NULL;

@@ -147,6 +147,7 @@ typedef struct {
                                                      * coefficients, by columns */
     double lsum; /* 1 + max_k sum_j |lw[k][j]|: the residual's rounding scale */
     double fric_thr; /* |v| / v_c from which tanh is +-1 exactly (checked at init) */
+    int fric_kind, fric_row; /* the block's friction: 0 none, 1 tanh, 2 saturated-linear; its velocity state */
     int nf, fidx[3]; /* the functionals the events read: th_contact, om_contact, v (-1: none) */
     double xref[QB_PLANT_MAX_STATES + 1]; /* the contact maps act on X - xref (xref_init) */
     double zero[QB_PLANT_MAX_STATES + 1];
