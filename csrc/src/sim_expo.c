@@ -484,7 +484,10 @@ QBSIM_KERNEL int period_core(qb_sim *s, int side, const qbsim_expo_mode *md, int
     q[N + 1] = s->act[side].u;
     q[N + 2] = s->act[side].lag - s->act[side].u;
     if (E->n_e > 0) {
-        if (s->poly_ok) { /* the period's input as its polynomial (a press segment, sim_grid.c) */
+        if (s->poly_ok && s->op_const) { /* a constant (e_1 .. e_5 = 0): every node e_0 */
+            for (k = 0; k < QBSIM_EXPO_NODES; ++k)
+                q[N + 3 + k] = s->op_e[0];
+        } else if (s->poly_ok) { /* the period's input as its polynomial (a press segment, sim_grid.c) */
             qbsim_gemv_cols(&E->vpow[0][0], s->op_e, QBSIM_EXPO_NODES, QB_SIM_POLY_LEN, q + N + 3);
         } else if (E->on_grid && s->grid_ok) { /* the nodes are grid points */
             const double kh = s->p->op.stiffness, kd = s->p->op.damping * s->p->op.damping_intended;

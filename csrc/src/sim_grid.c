@@ -185,12 +185,13 @@ void qbsim_operator_signals(qb_sim *s, double t)
          * accelerator forms its nodes; grid point 0 is then press_poly's, bit for bit
          * qb_signal_eval's */
         double unused;
-        s->poly_ok = 0;
-        if (p->op.motion.type == QB_SIGNAL_PRESS && p->op.torque.type == QB_SIGNAL_ZERO &&
-            press_poly(s, t, kh, s->op_e, &s->thi[0], &s->thid[0]) != 0) {
-            s->poly_ok = 1;
+        const int poly = p->op.motion.type == QB_SIGNAL_PRESS && p->op.torque.type == QB_SIGNAL_ZERO
+                             ? press_poly(s, t, kh, s->op_e, &s->thi[0], &s->thid[0])
+                             : 0;
+        s->poly_ok = poly != 0;
+        s->op_const = poly == 2;
+        if (poly)
             return;
-        }
         if (p->op.motion.type != QB_SIGNAL_ZERO)
             qb_signal_eval(&s->motion, t, &s->thi[0], &s->thid[0]);
         if (p->op.torque.type != QB_SIGNAL_ZERO)
