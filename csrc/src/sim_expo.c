@@ -215,6 +215,7 @@ void qbsim_expo_patterns(qbsim_expo_side *E)
     case 51408: E->sizes = 4; break;
     default: E->sizes = 0; break;
     }
+    E->sizes_now = E->sizes;
 }
 
 /* The event functions' values at the current z, kept from the interval that ended there
@@ -226,14 +227,15 @@ typedef struct {
 } event_values;
 
 /* One interval of the side's check grid (sub = 0: h = Ts / nc) or of an interval's
- * sub-grid (sub = 1: h / QBSIM_EXPO_NSUB) from z = [X (absolute), w] by its mode's map,
+ * sub-grid (sub = 1: h / QBSIM_EXPO_NSUB) from z = [X (absolute), w] by its mode's map
+ * (over z's first Zr entries: the rest are zero and stay so, by_intervals),
  * where the mode is linear and certified over it (each event function's Hermite test, as
  * the period's): 1 (z advanced), else 0 (z unchanged), and then *inside = 1 when z is in a
  * linear mode's region (every g > 0 there: the event, if any, lies ahead), 0 when not (a
  * non-linear mode, or tanh off its saturation: Dormand-Prince's ground).  ev: the values
  * at z if kept for its slot (else formed), then those at the interval's end (or at z). */
 QBSIM_KERNEL int map_interval_n(qb_sim *s, int side, double *z, int sub, int *inside, event_values *ev, int N, int Z,
-                                int zg)
+                                int zg, int Zr)
 {
     const qbsim_expo_side *E = &s->expo[side];
     const int slot = mode_slot(s, side, z);
@@ -245,12 +247,12 @@ QBSIM_KERNEL int map_interval_n(qb_sim *s, int side, double *z, int sub, int *in
     *inside = ok;
     if (!ok)
         return 0;
-    memcpy(zs, z, sizeof(double) * (size_t)Z);
+    memcpy(zs, z, sizeof(double) * (size_t)Zr);
     for (o = 0; o < N && md->xr != E->zero; ++o) /* (about zero: nothing to shift) */
         zs[o] -= md->xr[o];
     /* z by the mode's map (its rows of w are e^{S h}: dense here, with the sizes constant,
      * costs fewer instructions than the sparse product advance_inputs uses) */
-    qbsim_gemv_cols(map, zs, Z, Z, z1);
+    qbsim_gemv_cols_ld(map, Z, zs, Zr, Zr, z1);
     for (k = 0; k < md->nev; ++k) { /* the slope rows are h g' of the check interval */
         const double *rg = md->gz + 2 * k * Z, *rd = rg + Z;
         if (!kept) {
@@ -272,7 +274,7 @@ QBSIM_KERNEL int map_interval_n(qb_sim *s, int side, double *z, int sub, int *in
         return 0;
     for (o = 0; o < N && md->xr != E->zero; ++o)
         z1[o] += md->xr[o];
-    memcpy(z, z1, sizeof(double) * (size_t)Z);
+    memcpy(z, z1, sizeof(double) * (size_t)Zr);
     memcpy(ev->g, g1s, sizeof g1s); /* ... and the end's for the next interval */
     memcpy(ev->d, d1s, sizeof d1s);
     ++s->n_ode[side][0]; /* one exact step of the interval */
@@ -285,31 +287,40 @@ QBSIM_KERNEL int map_interval_n(qb_sim *s, int side, double *z, int sub, int *in
  * operator input's first node where it reaches the event's functional: qbsim_expo_patterns). */
 static int map_306(qb_sim *s, int side, double *z, int sub, int *inside, event_values *ev)
 {
-    return map_interval_n(s, side, z, sub, inside, ev, 3, 6, 6);
+    return map_interval_n(s, side, z, sub, inside, ev, 3, 6, 6, 6);
 }
 static int map_312(qb_sim *s, int side, double *z, int sub, int *inside, event_values *ev)
 {
-    return map_interval_n(s, side, z, sub, inside, ev, 3, 12, 7);
+    return map_interval_n(s, side, z, sub, inside, ev, 3, 12, 7, 12);
 }
 static int map_508(qb_sim *s, int side, double *z, int sub, int *inside, event_values *ev)
 {
-    return map_interval_n(s, side, z, sub, inside, ev, 5, 8, 8);
+    return map_interval_n(s, side, z, sub, inside, ev, 5, 8, 8, 8);
 }
 static int map_514(qb_sim *s, int side, double *z, int sub, int *inside, event_values *ev)
 {
-    return map_interval_n(s, side, z, sub, inside, ev, 5, 14, 8);
+    return map_interval_n(s, side, z, sub, inside, ev, 5, 14, 8, 14);
+}
+/* ... and the master's with a constant operator input (QBSIM_EXPO_CONST_INPUT): z's first N + 4 entries */
+static int map_312c(qb_sim *s, int side, double *z, int sub, int *inside, event_values *ev)
+{
+    return map_interval_n(s, side, z, sub, inside, ev, 3, 12, 7, 7);
+}
+static int map_514c(qb_sim *s, int side, double *z, int sub, int *inside, event_values *ev)
+{
+    return map_interval_n(s, side, z, sub, inside, ev, 5, 14, 8, 9);
 }
 static int map_any(qb_sim *s, int side, double *z, int sub, int *inside, event_values *ev)
 {
     const qbsim_expo_side *E = &s->expo[side];
-    return map_interval_n(s, side, z, sub, inside, ev, E->N, E->P, E->zg);
+    return map_interval_n(s, side, z, sub, inside, ev, E->N, E->P, E->zg, E->P);
 }
 
 static int map_interval(qb_sim *s, int side, double *z, int sub, int *inside, event_values *ev)
 {
-    static int (*const by_sizes[5])(qb_sim *, int, double *, int, int *, event_values *) = {
-        map_any, map_306, map_312, map_508, map_514};
-    return by_sizes[s->expo[side].sizes](s, side, z, sub, inside, ev);
+    static int (*const by_sizes[7])(qb_sim *, int, double *, int, int *, event_values *) = {
+        map_any, map_306, map_312, map_508, map_514, map_312c, map_514c};
+    return by_sizes[s->expo[side].sizes_now](s, side, z, sub, inside, ev);
 }
 
 /* The inputs w of z = [X, w] over reps spans of sw (e^{S h}: the interval's or the
@@ -364,8 +375,15 @@ static int by_intervals(qb_sim *s, int side, const double *q, int from)
     ev.slot = -1;
     memcpy(z, s->ode_x[side], sizeof(double) * (size_t)N); /* absolute */
     memcpy(z + N, q + N, sizeof(double) * 3);
-    for (k = 0; k < nw - 3; ++k)
-        z[N + 3 + k] = qbsim_dot(E->chain[k], q + N + 3, QBSIM_EXPO_NODES);
+    E->sizes_now = E->sizes;
+    if (nw > 3 && s->poly_ok && s->op_const) { /* a constant input: the chain is (e_0, 0, ..) */
+        memset(z + N + 3, 0, sizeof(double) * (size_t)(nw - 3));
+        z[N + 3] = s->op_e[0];
+        E->sizes_now = E->sizes == 2 ? 5 : (E->sizes == 4 ? 6 : E->sizes);
+    } else {
+        for (k = 0; k < nw - 3; ++k)
+            z[N + 3 + k] = qbsim_dot(E->chain[k], q + N + 3, QBSIM_EXPO_NODES);
+    }
     if (from > 0) { /* the intervals before `from` passed the period's test: z there directly */
         const qbsim_expo_mode *md = &E->mode[mode_slot(s, side, z)];
         double X[NX];

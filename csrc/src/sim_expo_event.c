@@ -149,7 +149,7 @@ static double first_root(const double *c, int n, double tol0)
     return 2.0;
 }
 
-QBSIM_KERNEL int exact_n(qb_sim *s, int side, double *z, double *t, double tb, int N, int Z, int zg)
+QBSIM_KERNEL int exact_n(qb_sim *s, int side, double *z, double *t, double tb, int N, int Z, int zg, int Zr)
 {
     qbsim_expo_side *E = &s->expo[side];
     int ev;
@@ -176,7 +176,7 @@ QBSIM_KERNEL int exact_n(qb_sim *s, int side, double *z, double *t, double tb, i
                 const double a = fabs(v[j + 1][o] *= f);
                 big[o] = a > big[o] ? a : big[o];
             }
-            for (; o < Z; ++o)
+            for (; o < Zr; ++o) /* (from Zr on: zero, sim_expo.c by_intervals) */
                 v[j + 1][o] *= f;
         }
         /* the series' last term against its largest, for X (the inputs' own series is
@@ -229,7 +229,7 @@ QBSIM_KERNEL int exact_n(qb_sim *s, int side, double *z, double *t, double tb, i
         }
         if (md->em[kfirst] < 0 || ev == QBSIM_EVENT_MAX)
             return 0; /* not one of Dormand-Prince's modes (tanh's saturation), or too many */
-        for (o = 0; o < Z; ++o) { /* z at the event (the inputs too: the rest starts there) */
+        for (o = 0; o < Zr; ++o) { /* z at the event (the inputs too: the rest starts there) */
             double acc = v[n - 1][o];
             for (j = n - 2; j >= 0; --j)
                 acc = acc * smin + v[j][o];
@@ -249,29 +249,37 @@ QBSIM_KERNEL int exact_n(qb_sim *s, int side, double *z, double *t, double tb, i
 /* exact_n with the usual sides' sizes as constants (E->sizes, as sim_expo.c's map_interval). */
 static int exact_306(qb_sim *s, int side, double *z, double *t, double tb)
 {
-    return exact_n(s, side, z, t, tb, 3, 6, 6);
+    return exact_n(s, side, z, t, tb, 3, 6, 6, 6);
 }
 static int exact_312(qb_sim *s, int side, double *z, double *t, double tb)
 {
-    return exact_n(s, side, z, t, tb, 3, 12, 7);
+    return exact_n(s, side, z, t, tb, 3, 12, 7, 12);
 }
 static int exact_508(qb_sim *s, int side, double *z, double *t, double tb)
 {
-    return exact_n(s, side, z, t, tb, 5, 8, 8);
+    return exact_n(s, side, z, t, tb, 5, 8, 8, 8);
 }
 static int exact_514(qb_sim *s, int side, double *z, double *t, double tb)
 {
-    return exact_n(s, side, z, t, tb, 5, 14, 8);
+    return exact_n(s, side, z, t, tb, 5, 14, 8, 14);
+}
+static int exact_312c(qb_sim *s, int side, double *z, double *t, double tb) /* a constant input */
+{
+    return exact_n(s, side, z, t, tb, 3, 12, 7, 7);
+}
+static int exact_514c(qb_sim *s, int side, double *z, double *t, double tb)
+{
+    return exact_n(s, side, z, t, tb, 5, 14, 8, 9);
 }
 static int exact_any(qb_sim *s, int side, double *z, double *t, double tb)
 {
     const qbsim_expo_side *E = &s->expo[side];
-    return exact_n(s, side, z, t, tb, E->N, E->P, E->zg);
+    return exact_n(s, side, z, t, tb, E->N, E->P, E->zg, E->P);
 }
 
 int qbsim_expo_exact(qb_sim *s, int side, double *z, double *t, double tb)
 {
-    static int (*const by_sizes[5])(qb_sim *, int, double *, double *, double) = {exact_any, exact_306, exact_312,
-                                                                                 exact_508, exact_514};
-    return by_sizes[s->expo[side].sizes](s, side, z, t, tb);
+    static int (*const by_sizes[7])(qb_sim *, int, double *, double *, double) = {
+        exact_any, exact_306, exact_312, exact_508, exact_514, exact_312c, exact_514c};
+    return by_sizes[s->expo[side].sizes_now](s, side, z, t, tb);
 }

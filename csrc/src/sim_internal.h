@@ -162,6 +162,10 @@ typedef struct {
      * 3, 12, 7; 5, 8, 8; 5, 14, 8), 0 none of them (qbsim_expo_patterns) */
     int (*period)(qb_sim *s, int side, const struct qbsim_expo_mode_s *md);
     int sizes;
+    /* the kernels of the period now (by_intervals): sizes, or with a constant operator
+     * input the master's over z's first N + 4 entries (5: sizes 2, 6: sizes 4; the chain's
+     * entries past e_0 are then zero and stay so) */
+    int sizes_now;
 } qbsim_expo_side;
 
 /** The whole simulation state, struct qb_sim of sim.h (opaque there; caller-owned, large
