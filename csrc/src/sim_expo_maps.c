@@ -226,6 +226,35 @@ static void held_rhs(const qb_sim *s, int side, int c, int r, const double *X, d
     dX[n] = s->acc_w * (s->acc_k * acc - X[n]);
 }
 
+/* 1 when the block's contact speed is the contact angle's rate exactly (om_c = th_c':
+ * the th_contact row times A is the om_contact row, times B zero), as for the rigid rotor
+ * and the two-inertia joint.  Why: in contact with the no-pull Kelvin-Voigt wall the
+ * force F = Ke p + De p' (p = th_c - wall > 0, De >= 0) then keeps the penetration:
+ * (p e^{Ke t / De})' = e^{Ke t / De} F / De > 0 while F > 0 (De = 0: F > 0 is p > 0), so
+ * the wall's own event cannot come before the force's zero, and event_rows leaves it out
+ * of that mode (one event function fewer in the slave's every contact period). */
+static int contact_rate(const qb_plant *b)
+{
+    const qb_plant_params *p = b->p;
+    const int n = b->n;
+    int i, j;
+    for (j = 0; j < n; ++j) {
+        double acc = 0.0;
+        for (i = 0; i < n; ++i)
+            acc += p->C[QB_PLANT_OUT_TH_CONTACT * n + i] * p->A[i * n + j];
+        if (acc != p->C[QB_PLANT_OUT_OM_CONTACT * n + j])
+            return 0;
+    }
+    for (j = 0; j < 2; ++j) {
+        double acc = 0.0;
+        for (i = 0; i < n; ++i)
+            acc += p->C[QB_PLANT_OUT_TH_CONTACT * n + i] * p->B[2 * i + j];
+        if (acc != 0.0)
+            return 0;
+    }
+    return 1;
+}
+
 /* The event functions of mode (c, r): g = a . phi + d over the side's functionals phi
  * (fun_list), oriented so that g > 0 keeps the mode (natural_modes of sim_ode.c returns the
  * held mode).  Returns how many. */
@@ -240,10 +269,12 @@ static int event_rows(const qb_sim *s, int side, int c, int r, double a[QBSIM_EX
     memset(a, 0, sizeof(double) * QBSIM_EXPO_NEV * 3);
     if (side == S && en->type != QB_ENV_NONE) {
         const double sg = c == 0 ? -1.0 : 1.0; /* off: wall - thc > 0 */
-        a[k][ix[0]] = sg;
-        em[k] = MODE_CONTACT; /* onto the wall, or off it */
-        env[k] = c == 0;
-        d[k++] = -sg * s->wall;
+        if (!(c == 1 && en->no_pull && en->type == QB_ENV_KELVIN_VOIGT && en->damping >= 0.0 && contact_rate(b))) {
+            a[k][ix[0]] = sg;
+            em[k] = MODE_CONTACT; /* onto the wall, or off it */
+            env[k] = c == 0;
+            d[k++] = -sg * s->wall;
+        } /* else implied by the no-pull force's (below: contact_rate) */
         if (c >= 1 && en->no_pull) { /* the no-pull force: >= 0 in contact, < 0 clamped */
             const double sc = c == 1 ? 1.0 : -1.0;
             em[k] = MODE_CLAMP; /* the force reaches zero (clamped), or the clamp lets go */
