@@ -20,7 +20,7 @@ if(CMAKE_C_COMPILER_ID MATCHES "GNU|Clang")
   # element-wise loops (the column-major matrix-vector products) are bit for bit -O2's
   # (no reassociation; ISO C99 mode keeps contraction into FMA off), 5 % faster on the
   # paper's runs (interleaved A/B, 2026-12-16)
-  target_compile_options(qbcore PRIVATE -Wall -Wextra -pedantic -O3 -fno-semantic-interposition -fno-math-errno -fno-trapping-math)
+  target_compile_options(qbcore PRIVATE -Wall -Wextra -pedantic -O3 -fno-semantic-interposition)
 endif()
 include(CheckIPOSupported)
 check_ipo_supported(RESULT QB_IPO_OK OUTPUT QB_IPO_MSG LANGUAGES C)
