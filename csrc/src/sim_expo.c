@@ -301,7 +301,8 @@ static int map_514(qb_sim *s, int side, double *z, int sub, int *inside, event_v
 {
     return map_interval_n(s, side, z, sub, inside, ev, 5, 14, 8, 14);
 }
-/* ... and the master's with a constant operator input (QBSIM_EXPO_CONST_INPUT): z's first N + 4 entries */
+/* ... and the master's in a period with a constant operator input: over z's first N + 4
+ * entries (E->sizes_now 5 and 6, by_intervals) */
 static int map_312c(qb_sim *s, int side, double *z, int sub, int *inside, event_values *ev)
 {
     return map_interval_n(s, side, z, sub, inside, ev, 3, 12, 7, 7);
