@@ -7,6 +7,7 @@ Every load is bounded in count and time and goes only to 127.0.0.1.
 
 from __future__ import annotations
 
+import json
 import os
 import socket
 import subprocess
@@ -97,6 +98,19 @@ def wait_done(p: subprocess.Popen, timeout: float) -> str:
     their owner); its stderr."""
     _, err = p.communicate(timeout=timeout)
     return err
+
+
+def wait_statuses(timeout: float, *runs) -> list:
+    """Wait for each (process, --stats-json path) of runs to end; their status documents.
+    A process that wrote none fails here with its exit code and the end of its stderr (a
+    runner that stopped early says why there; a bare missing file said nothing)."""
+    errs = [wait_done(p, timeout) for p, _ in runs]
+    docs = []
+    for (p, path), err in zip(runs, errs):
+        assert Path(path).exists(), f"{Path(path).name} not written (exit {p.returncode}): {(err or '')[-2000:]}"
+        with open(path) as f:
+            docs.append(json.load(f))
+    return docs
 
 
 def wait_until(t0: float, t: float) -> None:

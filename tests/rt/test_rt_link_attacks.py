@@ -19,8 +19,8 @@ import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from link_attack_support import can_spoof, flood, resume_windows, side, wait_done, wait_until  # noqa: E402
-from rt_support import LOOPBACK, Proxy, frame, free_port, load_json, make_key, procs, rt_binary, write_coef  # noqa: E402,F401
+from link_attack_support import can_spoof, flood, resume_windows, side, wait_statuses, wait_until  # noqa: E402
+from rt_support import LOOPBACK, Proxy, frame, free_port, make_key, procs, rt_binary, write_coef  # noqa: E402,F401
 
 TAU_MAX = 2.23  # N m: the paper's actuators, the design's default torque limit
 
@@ -52,9 +52,8 @@ def test_one_forged_frame_per_nine_good_ones_does_not_keep_the_link_safe(procs, 
     with Proxy((LOOPBACK, pm), (LOOPBACK, ps), forge_every=9) as px:
         slave = procs.start(side("slave", c, k, ps, px.port_for_slave, ss, 2.5))
         master = procs.start(side("master", c, k, pm, px.port_for_master, sm, 2.5))
-        wait_done(master, 30)
-        wait_done(slave, 30)
-    for d, direction in ((load_json(ss), "m2s"), (load_json(sm), "s2m")):
+        d_s, d_m = wait_statuses(30, (slave, ss), (master, sm))
+    for d, direction in ((d_s, "m2s"), (d_m, "s2m")):
         wd, link = d["watchdog"], d["link"]
         forged = px.count[direction]["forge"]
         assert forged > 1000 and link["dropped"]["bad_tag"] >= 0.8 * forged, (forged, link["dropped"])
@@ -66,7 +65,7 @@ def test_one_forged_frame_per_nine_good_ones_does_not_keep_the_link_safe(procs, 
         # 685 steps once in a full suite run beside a build), not a kept-safe link
         before = resumed[0]["t_s"] * d["steps"] / 2.5 + 1
         assert wd["safe_steps"] - before < 0.02 * d["steps"], (wd, before)
-    t = load_json(ss)["tracking"]  # samples: from 0.5 s after the last resume
+    t = d_s["tracking"]  # samples: from 0.5 s after the last resume
     assert t["samples"] > 4000 and t["rms_error"] < 0.02 * t["rms_master"], t
 
 
@@ -107,8 +106,7 @@ def _flood_run(procs, setup, tmp_path, target):
             master = procs.start(side("master", c, k, pm, ps, sm, 3, *cpu_m))
             wait_until(time.monotonic(), 0.8)
             sent = flood(port, **FLOOD, src_port=pm, cpus=others)
-            wait_done(master, 30)
-            wait_done(slave, 30)
+            d_s, _ = wait_statuses(30, (slave, ss), (master, sm))
         else:
             if pin:  # the proxy thread inherits this thread's affinity when it starts
                 os.sched_setaffinity(0, others)
@@ -119,12 +117,11 @@ def _flood_run(procs, setup, tmp_path, target):
                 master = procs.start(side("master", c, k, pm, px.port_for_master, sm, 3, *cpu_m))
                 wait_until(time.monotonic(), 0.8)
                 sent = flood(port, **FLOOD, sock=px.sock["s"], cpus=others)
-                wait_done(master, 30)
-                wait_done(slave, 30)
+                d_s, _ = wait_statuses(30, (slave, ss), (master, sm))
     finally:
         os.sched_setaffinity(0, set(cpus))
         sink.close()
-    return sent, load_json(ss)
+    return sent, d_s
 
 
 def _flood_problems(sent, base, d):
@@ -191,7 +188,7 @@ def test_kernel_drops_and_deferred_frames_are_counted(procs, setup, tmp_path):
     forged = [frame(b"not the key, 16+ bytes", 0, 2**62 + i, time.time_ns(), [1000.0]) for i in range(400)]
     with Proxy((LOOPBACK, pm), (LOOPBACK, ps)) as px:
         slave = procs.start(side("slave", c, k, ps, px.port_for_slave, ss, 2))
-        master = procs.start(side("master", c, k, pm, px.port_for_master, tmp_path / "m.json", 2))
+        master = procs.start(side("master", c, k, pm, px.port_for_master, sm := tmp_path / "m.json", 2))
         t0 = time.monotonic()
         wait_until(t0, 0.7)
         master.send_signal(signal.SIGSTOP)
@@ -207,9 +204,7 @@ def test_kernel_drops_and_deferred_frames_are_counted(procs, setup, tmp_path):
                 slave.send_signal(signal.SIGCONT)
         finally:
             master.send_signal(signal.SIGCONT)
-        wait_done(master, 30)
-        wait_done(slave, 30)
-    d = load_json(ss)
+        d, _ = wait_statuses(30, (slave, ss), (master, sm))
     link = d["link"]
     assert sent == 400
     assert link["kernel_drops"] >= 100, link  # the queue holds ~64 frames
@@ -244,16 +239,14 @@ def _one_paused_pair(procs, setup, tmp_path, layout, *extra):
     k = setup["key"]
     cm, cs = (setup["4ch-master"], setup["4ch-slave"]) if layout == "4ch" else (setup["miso"], setup["miso"])
     slave = procs.start(side("slave", cs, k, ps, pm, ss, 3.2, "--trace", trace, "--trace-every", 1, *extra))
-    master = procs.start(side("master", cm, k, pm, ps, tmp_path / "master.json", 3.2, *extra))
+    master = procs.start(side("master", cm, k, pm, ps, sm := tmp_path / "master.json", 3.2, *extra))
     t0 = time.monotonic()
     for t in (1.0, 1.7, 2.4):
         wait_until(t0, t)
         master.send_signal(signal.SIGSTOP)
         time.sleep(0.1)
         master.send_signal(signal.SIGCONT)
-    wait_done(master, 30)
-    wait_done(slave, 30)
-    d = load_json(ss)
+    d, _ = wait_statuses(30, (slave, ss), (master, sm))
     tr = np.genfromtxt(trace, delimiter=",", names=True)
     clean = (tr["t"] > 0.4) & (tr["t"] < 0.98)  # RUNNING, before the first pause
     starts, windows = resume_windows(tr, d["watchdog"]["events"], 1500)  # 0.3 s from each resume
