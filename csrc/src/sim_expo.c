@@ -215,7 +215,6 @@ void qbsim_expo_patterns(qbsim_expo_side *E)
     case 51408: E->sizes = 4; break;
     default: E->sizes = 0; break;
     }
-    E->sizes_now = E->sizes;
 }
 
 /* The event functions' values at the current z, kept from the interval that ended there
@@ -302,7 +301,7 @@ static int map_514(qb_sim *s, int side, double *z, int sub, int *inside, event_v
     return map_interval_n(s, side, z, sub, inside, ev, 5, 14, 8, 14);
 }
 /* ... and the master's in a period with a constant operator input: over z's first N + 4
- * entries (E->sizes_now 5 and 6, by_intervals) */
+ * entries (kernels 5 and 6, qbsim_expo_kernels) */
 static int map_312c(qb_sim *s, int side, double *z, int sub, int *inside, event_values *ev)
 {
     return map_interval_n(s, side, z, sub, inside, ev, 3, 12, 7, 7);
@@ -317,11 +316,12 @@ static int map_any(qb_sim *s, int side, double *z, int sub, int *inside, event_v
     return map_interval_n(s, side, z, sub, inside, ev, E->N, E->P, E->zg, E->P);
 }
 
-static int map_interval(qb_sim *s, int side, double *z, int sub, int *inside, event_values *ev)
+/* map_interval_n by the kernel `kern` (qbsim_expo_kernels of the period). */
+static int map_interval(qb_sim *s, int side, int kern, double *z, int sub, int *inside, event_values *ev)
 {
     static int (*const by_sizes[7])(qb_sim *, int, double *, int, int *, event_values *) = {
         map_any, map_306, map_312, map_508, map_514, map_312c, map_514c};
-    return by_sizes[s->expo[side].sizes_now](s, side, z, sub, inside, ev);
+    return by_sizes[kern](s, side, z, sub, inside, ev);
 }
 
 /* The inputs w of z = [X, w] over reps spans of sw (e^{S h}: the interval's or the
@@ -369,6 +369,7 @@ static int by_intervals(qb_sim *s, int side, const double *q, int from)
 {
     qbsim_expo_side *E = &s->expo[side];
     const int N = E->N, nw = E->P - N, nc = E->nc;
+    const int kern = qbsim_expo_kernels(s, side); /* the interval and event kernels, for the period */
     const double T = s->p->ts;
     double z[ZMAX];
     event_values ev; /* kept while only the maps move z */
@@ -376,11 +377,9 @@ static int by_intervals(qb_sim *s, int side, const double *q, int from)
     ev.slot = -1;
     memcpy(z, s->ode_x[side], sizeof(double) * (size_t)N); /* absolute */
     memcpy(z + N, q + N, sizeof(double) * 3);
-    E->sizes_now = E->sizes;
-    if (nw > 3 && s->poly_ok && s->op_const) { /* a constant input: the chain is (e_0, 0, ..) */
+    if (qbsim_expo_const_input(s, side)) { /* a constant input: the chain is (e_0, 0, ..) */
         memset(z + N + 3, 0, sizeof(double) * (size_t)(nw - 3));
         z[N + 3] = s->op_e[0];
-        E->sizes_now = E->sizes == 2 ? 5 : (E->sizes == 4 ? 6 : E->sizes);
     } else {
         for (k = 0; k < nw - 3; ++k)
             z[N + 3 + k] = qbsim_dot(E->chain[k], q + N + 3, QBSIM_EXPO_NODES);
@@ -395,7 +394,7 @@ static int by_intervals(qb_sim *s, int side, const double *q, int from)
     }
     for (i = from; i < nc; ++i) { /* z: the absolute state and the inputs */
         const double t0 = T * (double)i / nc, t1 = i + 1 == nc ? T : T * (double)(i + 1) / nc;
-        if (map_interval(s, side, z, 0, &inside, &ev))
+        if (map_interval(s, side, kern, z, 0, &inside, &ev))
             continue;
         if (!inside) {
             ev.slot = -1;
@@ -406,7 +405,7 @@ static int by_intervals(qb_sim *s, int side, const double *q, int from)
         for (j = 0; j < QBSIM_EXPO_NSUB; ++j) {
             const double ta = t0 + (t1 - t0) * (double)j / QBSIM_EXPO_NSUB;
             const double tb = j + 1 == QBSIM_EXPO_NSUB ? t1 : t0 + (t1 - t0) * (double)(j + 1) / QBSIM_EXPO_NSUB;
-            if (map_interval(s, side, z, 1, &inside, &ev))
+            if (map_interval(s, side, kern, z, 1, &inside, &ev))
                 continue;
             ev.slot = -1; /* z moves by other means from here */
             if (!inside) { /* Dormand-Prince's ground: the rest at once */
@@ -418,7 +417,7 @@ static int by_intervals(qb_sim *s, int side, const double *q, int from)
                * where that stopped; the inputs w go on by their own map either way */
                 double t = ta, wa[QBSIM_EXPO_MAXW];
                 memcpy(wa, z + N, sizeof(double) * (size_t)nw);
-                if ((s->run_flags & QBSIM_RUN_NO_EXACT_EVENTS) || !qbsim_expo_exact(s, side, z, &t, tb))
+                if ((s->run_flags & QBSIM_RUN_NO_EXACT_EVENTS) || !qbsim_expo_exact(s, side, kern, z, &t, tb))
                     if (dp_interval(s, side, z, t, tb, E->sws, 0) != 0)
                         return -1;
                 memcpy(z + N, wa, sizeof(double) * (size_t)nw);

@@ -246,7 +246,7 @@ QBSIM_KERNEL int exact_n(qb_sim *s, int side, double *z, double *t, double tb, i
     return 0;
 }
 
-/* exact_n with the usual sides' sizes as constants (E->sizes, as sim_expo.c's map_interval). */
+/* exact_n with the usual sides' sizes as constants (qbsim_expo_kernels, as sim_expo.c's map_interval). */
 static int exact_306(qb_sim *s, int side, double *z, double *t, double tb)
 {
     return exact_n(s, side, z, t, tb, 3, 6, 6, 6);
@@ -277,9 +277,9 @@ static int exact_any(qb_sim *s, int side, double *z, double *t, double tb)
     return exact_n(s, side, z, t, tb, E->N, E->P, E->zg, E->P);
 }
 
-int qbsim_expo_exact(qb_sim *s, int side, double *z, double *t, double tb)
+int qbsim_expo_exact(qb_sim *s, int side, int kern, double *z, double *t, double tb)
 {
     static int (*const by_sizes[7])(qb_sim *, int, double *, double *, double) = {
         exact_any, exact_306, exact_312, exact_508, exact_514, exact_312c, exact_514c};
-    return by_sizes[s->expo[side].sizes_now](s, side, z, t, tb);
+    return by_sizes[kern](s, side, z, t, tb);
 }

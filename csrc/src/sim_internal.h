@@ -162,10 +162,6 @@ typedef struct {
      * 3, 12, 7; 5, 8, 8; 5, 14, 8), 0 none of them (qbsim_expo_patterns) */
     int (*period)(qb_sim *s, int side, const struct qbsim_expo_mode_s *md);
     int sizes;
-    /* the kernels of the period now (by_intervals): sizes, or with a constant operator
-     * input the master's over z's first N + 4 entries (5: sizes 2, 6: sizes 4; the chain's
-     * entries past e_0 are then zero and stay so) */
-    int sizes_now;
 } qbsim_expo_side;
 
 /** The whole simulation state, struct qb_sim of sim.h (opaque there; caller-owned, large
@@ -259,6 +255,28 @@ struct qb_sim {
     int acc_on, n_log, sie_ngrid, rfob_on, pd_on;
     signed char log_sig[QB_LOG_N_SIGNALS];
 };
+
+/* 1 when side `side` has the operator's input and this period's is a constant (a press
+ * hold or rest: sim_grid.c qbsim_operator_signals).  Then by_intervals (sim_expo.c) starts
+ * z's chain past e_0 at exactly zero, where it stays, and the interval and event kernels
+ * run over z's first N + 4 entries. */
+static inline int qbsim_expo_const_input(const qb_sim *s, int side)
+{
+    return s->expo[side].n_e > 0 && s->poly_ok && s->op_const;
+}
+
+/* The interval and event kernels of side `side` in the period now (the index of the tables
+ * of sim_expo.c map_interval and sim_expo_event.c qbsim_expo_exact, which by_intervals
+ * passes them): the side's usual sizes
+ * (E->sizes), or with a constant input the master's over N + 4 entries: 5 for sizes 2
+ * (N = 3, P = 12), 6 for sizes 4 (N = 5, P = 14). */
+static inline int qbsim_expo_kernels(const qb_sim *s, int side)
+{
+    const int k = s->expo[side].sizes;
+    if (!qbsim_expo_const_input(s, side))
+        return k;
+    return k == 2 ? 5 : (k == 4 ? 6 : k);
+}
 
 /* Swap rows r and p of two n-column row-major matrices A, B (the row exchange of a pivoted
  * elimination on [A | B]: expm.c's LU solve, sim_expo_maps.c's Gauss-Jordan inverse). */
@@ -706,9 +724,10 @@ QBSIM_INTERNAL void qbsim_flip_mode(const qb_sim *s, int side, int *mode, int m,
 QBSIM_INTERNAL void qbsim_expo_patterns(qbsim_expo_side *E);
 /* The accelerator's mode slot of the side's held modes at z (sim_expo.c). */
 QBSIM_INTERNAL int qbsim_expo_slot(const qb_sim *s, int side, const double *z);
-/* The exact events of a sub-interval [*t, tb] from z (sim_expo_event.c): 1 when z is the
- * state at tb, 0 when Dormand-Prince must take [*t, tb] from z (*t, z: as far as it got). */
-QBSIM_INTERNAL int qbsim_expo_exact(qb_sim *s, int side, double *z, double *t, double tb);
+/* The exact events of a sub-interval [*t, tb] from z (sim_expo_event.c) by the kernel
+ * kern (qbsim_expo_kernels of the period): 1 when z is the state at tb, 0 when
+ * Dormand-Prince must take [*t, tb] from z (*t, z: as far as it got). */
+QBSIM_INTERNAL int qbsim_expo_exact(qb_sim *s, int side, int kern, double *z, double *t, double tb);
 /* sim_ode.c: the adaptive integrator's initial state and modes (after the plant blocks). */
 QBSIM_INTERNAL void qbsim_adaptive_init(qb_sim *s);
 /* sim_ode.c: both sides over the period, Dormand-Prince 5(4) with events; QB_OK or
