@@ -46,21 +46,10 @@ int qb_signal_init(qb_signal *s, const qb_signal_params *p, double dtau, int n_g
     }
 }
 
-/* One smooth segment from xa to xb over T: the quintic smoothstep S(u), u = tc / T, and
- * its time derivative. */
-static void press_ramp(double xa, double xb, double T, double tc, double *x, double *dx)
-{
-    const double u = tc / T, u2 = u * u;
-    const double S = u2 * u * (10.0 + u * (-15.0 + 6.0 * u));
-    const double dS = 30.0 * u2 * (1.0 - u) * (1.0 - u);
-    *x = xa + (xb - xa) * S;
-    *dx = (xb - xa) * dS / T;
-}
-
 void qb_signal_press_at(const qb_signal_params *p, double tc, double *x, double *dx)
 {
     if (tc < p->t_approach) {
-        press_ramp(p->x0, p->x1, p->t_approach, tc, x, dx);
+        qb_signal_press_ramp(p->x0, p->x1, p->t_approach, tc, x, dx);
         return;
     }
     tc -= p->t_approach;
@@ -71,7 +60,7 @@ void qb_signal_press_at(const qb_signal_params *p, double tc, double *x, double 
     }
     tc -= p->t_hold;
     if (tc < p->t_release) {
-        press_ramp(p->x1, p->x0, p->t_release, tc, x, dx);
+        qb_signal_press_ramp(p->x1, p->x0, p->t_release, tc, x, dx);
         return;
     }
     *x = p->x0;

@@ -110,14 +110,14 @@ static int press_poly(const qb_sim *s, double t0, double kx, double e[QB_SIM_POL
         return 2;
     }
     K = s->press_k[sa == 0 ? 0 : 1];
-    u0 = sa == 0 ? a / p->t_approach : ((a - p->t_approach) - p->t_hold) / p->t_release;
-    an[0] = u0 * u0 * u0 * (10.0 + u0 * (-15.0 + 6.0 * u0));
-    { /* grid point 0 as qb_signal_press_at's ramp computes it (S = an[0] there too) */
-        const double xa = sa == 0 ? p->x0 : p->x1, xb = sa == 0 ? p->x1 : p->x0;
+    { /* grid point 0 by qb_signal_press_at's ramp, at the segment's own time (without
+       * its segment search and call: the segment is known here) */
+        const double tc = sa == 0 ? a : (a - p->t_approach) - p->t_hold;
         const double T = sa == 0 ? p->t_approach : p->t_release;
-        *x0 = xa + (xb - xa) * an[0];
-        *dx0 = (xb - xa) * (30.0 * (u0 * u0) * (1.0 - u0) * (1.0 - u0)) / T;
+        qb_signal_press_ramp(sa == 0 ? p->x0 : p->x1, sa == 0 ? p->x1 : p->x0, T, tc, x0, dx0);
+        u0 = tc / T;
     }
+    an[0] = u0 * u0 * u0 * (10.0 + u0 * (-15.0 + 6.0 * u0));
     an[1] = 30.0 * u0 * u0 * (1.0 - u0) * (1.0 - u0);
     an[2] = 30.0 * u0 * (1.0 - u0) * (1.0 - 2.0 * u0);
     an[3] = 10.0 + u0 * (-60.0 + 60.0 * u0);

@@ -65,6 +65,17 @@ int qb_signal_init(qb_signal *s, const qb_signal_params *p, double dtau, int n_g
 /** x(t) and x'(t) at any t (direct evaluation). */
 void qb_signal_eval(qb_signal *s, double t, double *x, double *dx);
 
+/** PRESS: one smooth segment from xa to xb over T [s]: the quintic smoothstep S(u),
+ *  u = tc / T, x = xa + (xb - xa) S(u), and its time derivative x' (qb_signal_press_at's
+ *  ramps; inline for the simulation's per-period polynomial, sim_grid.c). */
+static inline void qb_signal_press_ramp(double xa, double xb, double T, double tc, double *x, double *dx)
+{
+    const double u = tc / T, u2 = u * u;
+    const double S = u2 * u * (10.0 + u * (-15.0 + 6.0 * u));
+    const double dS = 30.0 * u2 * (1.0 - u) * (1.0 - u);
+    *x = xa + (xb - xa) * S;
+    *dx = (xb - xa) * dS / T;
+}
 /** PRESS: x(t) and x'(t) at the cycle phase tc in [0, period) (what qb_signal_eval takes
  *  after reducing t modulo the period). */
 void qb_signal_press_at(const qb_signal_params *p, double tc, double *x, double *dx);
