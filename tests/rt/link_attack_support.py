@@ -7,7 +7,6 @@ Every load is bounded in count and time and goes only to 127.0.0.1.
 
 from __future__ import annotations
 
-import json
 import os
 import socket
 import subprocess
@@ -19,7 +18,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from rt_support import LOOPBACK, rt_binary  # noqa: E402
+from rt_support import LOOPBACK, load_json, rt_binary  # noqa: E402
 
 FREE = ["--sim", "environment.type=none"]
 
@@ -108,8 +107,7 @@ def wait_statuses(timeout: float, *runs) -> list:
     docs = []
     for (p, path), err in zip(runs, errs):
         assert Path(path).exists(), f"{Path(path).name} not written (exit {p.returncode}): {(err or '')[-2000:]}"
-        with open(path) as f:
-            docs.append(json.load(f))
+        docs.append(load_json(path))
     return docs
 
 
